@@ -1,0 +1,1 @@
+"""Machinery shared by every flow algorithm: networks, flow sampler, buffer, chunk queue, phases, callbacks."""

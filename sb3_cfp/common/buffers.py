@@ -1,0 +1,263 @@
+"""The replay buffer: offline data kept beside an online ring, sampled as contiguous action chunks.
+
+Layout (``sb3-integration.md`` §2-§3b, ``algorithms.md`` §5.2):
+
+- the **online ring** is SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` storage, shape
+  ``(buffer_size, n_envs, ...)``; each env column is its own contiguous stream. ``dones`` marks episode ends
+  (termination or truncation) and ``timeouts`` truncations, as in SB3; the bootstrap mask is
+  ``1 - dones * (1 - timeouts)``.
+- the **offline segment** holds an :class:`~sb3_cfp.datasets.core.OfflineDataset` as flat arrays with separate
+  ``terminals`` (trajectory ends) and ``masks`` (bootstrap), prefilled by vectorised assignment. Online data never
+  overwrite it (the paper's ``B <- D``, then append).
+
+``sample`` draws chunk start indices uniformly over every stored transition (offline and online alike, or a
+fixed ``offline_ratio``) and returns, for chunk length h (1 for FQL):
+
+- ``rewards`` = sum_{i<h} gamma^i r_{t+i}, ``masks`` = min_{i<h} mask_{t+i} (the h-step bootstrap mask),
+- ``valid[:, i]`` = 1 if no episode end happened strictly before step i (the terminal step itself is valid),
+- ``next_observations`` = s_{t+h}, i.e. ``next_obs`` of the chunk's last step.
+
+Chunks never read past the newest online transition: it acts as an episode end for ``valid``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class ChunkSamples(NamedTuple):
+    """A batch of action chunks.
+
+    :param observations: s_t, (B, obs_dim)
+    :param actions: a_{t:t+h}, (B, h, A), scaled to [-1, 1]
+    :param next_observations: s_{t+h}, (B, obs_dim)
+    :param rewards: h-step discounted reward sum, (B,)
+    :param masks: h-step bootstrap mask (min over the chunk), (B,)
+    :param valid: per-step validity, (B, h); ``valid[:, -1]`` weighs the critic loss
+    """
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    rewards: th.Tensor
+    masks: th.Tensor
+    valid: th.Tensor
+
+
+def chunk_statistics(
+    rewards: np.ndarray, masks: np.ndarray, terminals: np.ndarray, gamma: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Running chunk quantities of the reference sequence sampler, vectorised over the batch.
+
+    :param rewards: (B, h) per-step rewards
+    :param masks: (B, h) per-step bootstrap masks
+    :param terminals: (B, h) per-step episode-end flags
+    :param gamma: discount
+    :return: ``(discounted_reward_sums, cumulative_masks, valid)``, each (B, h): entry i covers steps 0..i
+    """
+    horizon = rewards.shape[1]
+    discounts = gamma ** np.arange(horizon, dtype=np.float64)
+    reward_sums = np.cumsum(rewards.astype(np.float64) * discounts, axis=1)
+    cum_masks = np.minimum.accumulate(masks, axis=1)
+    cum_terminals = np.maximum.accumulate(terminals, axis=1)
+    valid = np.ones_like(cum_terminals, dtype=np.float32)
+    valid[:, 1:] = 1.0 - cum_terminals[:, :-1]
+    return reward_sums.astype(np.float32), cum_masks.astype(np.float32), valid
+
+
+class ChunkReplayBuffer(ReplayBuffer):
+    """SB3 replay buffer that keeps an offline dataset and samples contiguous action chunks.
+
+    :param buffer_size: capacity of the online ring (in transitions, over all envs)
+    :param observation_space: observation space (flat Box)
+    :param action_space: action space (Box); stored actions are scaled to [-1, 1]
+    :param device: torch device of the samples
+    :param n_envs: number of parallel envs
+    :param optimize_memory_usage: not supported (it breaks chunk contiguity at episode ends)
+    :param handle_timeout_termination: keep truncation apart from termination (SB3 semantics)
+    :param horizon: chunk length h (1 for FQL)
+    :param gamma: discount for the in-chunk reward sum
+    :param offline_ratio: if set, the fraction of each batch drawn from the offline data (RLPD-style mixing)
+        once online data exist; None samples uniformly over all stored transitions (the references' default)
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        horizon: int = 1,
+        gamma: float = 0.99,
+        offline_ratio: float | None = None,
+    ) -> None:
+        if optimize_memory_usage:
+            raise ValueError("ChunkReplayBuffer does not support optimize_memory_usage=True")
+        if not isinstance(observation_space, spaces.Box) or not isinstance(action_space, spaces.Box):
+            raise TypeError("ChunkReplayBuffer needs Box observation and action spaces (flatten Dict observations)")
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        if offline_ratio is not None and not 0.0 <= offline_ratio <= 1.0:
+            raise ValueError(f"offline_ratio must lie in [0, 1], got {offline_ratio}")
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=n_envs,
+            optimize_memory_usage=False,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.horizon = int(horizon)
+        self.gamma = float(gamma)
+        self.offline_ratio = offline_ratio
+        obs_dim, act_dim = int(np.prod(self.obs_shape)), self.action_dim
+        self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
+        self.offline_next_observations = np.zeros((0, obs_dim), dtype=np.float32)
+        self.offline_actions = np.zeros((0, act_dim), dtype=np.float32)
+        self.offline_rewards = np.zeros((0,), dtype=np.float32)
+        self.offline_terminals = np.zeros((0,), dtype=np.float32)
+        self.offline_masks = np.zeros((0,), dtype=np.float32)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def offline_size(self) -> int:
+        """Number of offline transitions held."""
+        return int(self.offline_rewards.shape[0])
+
+    def online_rows(self) -> int:
+        """Number of filled rows of the online ring (each row holds one transition per env)."""
+        return self.buffer_size if self.full else self.pos
+
+    def size(self) -> int:
+        """Total number of stored transitions (offline + online over all envs)."""
+        return self.offline_size + self.online_rows() * self.n_envs
+
+    # ------------------------------------------------------------------ filling
+    def prefill(self, dataset: Any) -> None:
+        """Store an offline dataset (an :class:`~sb3_cfp.datasets.core.OfflineDataset`) by vectorised assignment.
+
+        Actions are scaled from the action space bounds to [-1, 1] (identity for ``Box(-1, 1)``); the last row is
+        forced to be an episode end so that no chunk runs past the offline data. Replaces earlier offline data.
+
+        :param dataset: object with ``observations, actions, rewards, next_observations, terminals, masks``
+        """
+        obs_dim = self.offline_observations.shape[1]
+        if dataset.observations.shape[1:] != (obs_dim,):
+            raise ValueError(
+                f"offline observations have shape {dataset.observations.shape[1:]}, the buffer expects ({obs_dim},)"
+            )
+        if dataset.actions.shape[1:] != (self.action_dim,):
+            raise ValueError(
+                f"offline actions have shape {dataset.actions.shape[1:]}, the buffer expects ({self.action_dim},)"
+            )
+        low, high = self.action_space.low, self.action_space.high
+        self.offline_observations = np.array(dataset.observations, dtype=np.float32)
+        self.offline_next_observations = np.array(dataset.next_observations, dtype=np.float32)
+        if np.all(low == -1.0) and np.all(high == 1.0):
+            self.offline_actions = np.array(dataset.actions, dtype=np.float32)
+        else:
+            self.offline_actions = (2.0 * (dataset.actions - low) / (high - low) - 1.0).astype(np.float32)
+        self.offline_rewards = np.array(dataset.rewards, dtype=np.float32).reshape(-1)
+        self.offline_terminals = np.array(dataset.terminals, dtype=np.float32).reshape(-1)
+        self.offline_masks = np.array(dataset.masks, dtype=np.float32).reshape(-1)
+        if self.offline_size:
+            self.offline_terminals[-1] = 1.0
+
+    def online_masks(self) -> np.ndarray:
+        """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps)."""
+        if not self.handle_timeout_termination:
+            return 1.0 - self.dones
+        return 1.0 - self.dones * (1.0 - self.timeouts)
+
+    # ------------------------------------------------------------------ sampling
+    def sample(  # type: ignore[override]
+        self, batch_size: int, env: VecNormalize | None = None, source: str = "all"
+    ) -> ChunkSamples:
+        """Sample ``batch_size`` chunks of length :attr:`horizon`.
+
+        :param batch_size: number of chunks B
+        :param env: unused (VecNormalize is not supported with offline data; the obs would not match)
+        :param source: 'all' (offline + online, see ``offline_ratio``), 'offline' or 'online'
+        """
+        num_offline, num_online = self._split_batch(batch_size, source)
+        parts = []
+        if num_offline:
+            parts.append(self._offline_chunks(np.random.randint(0, self.offline_size, size=num_offline)))
+        if num_online:
+            starts = np.random.randint(0, self.online_rows() * self.n_envs, size=num_online)
+            parts.append(self._online_chunks(starts // self.n_envs, starts % self.n_envs))
+        arrays = parts[0] if len(parts) == 1 else tuple(np.concatenate(x, axis=0) for x in zip(*parts))
+        return ChunkSamples(*(self.to_torch(a) for a in arrays))
+
+    def _split_batch(self, batch_size: int, source: str) -> tuple[int, int]:
+        n_off, n_on = self.offline_size, self.online_rows() * self.n_envs
+        if source == "offline":
+            if n_off == 0:
+                raise RuntimeError("the replay buffer holds no offline data to sample from")
+            return batch_size, 0
+        if source == "online":
+            if n_on == 0:
+                raise RuntimeError("the replay buffer holds no online data to sample from")
+            return 0, batch_size
+        if source != "all":
+            raise ValueError(f"source must be 'all', 'offline' or 'online', got {source!r}")
+        if n_off + n_on == 0:
+            raise RuntimeError("the replay buffer is empty")
+        if self.offline_ratio is not None and n_off and n_on:
+            num_offline = int(round(self.offline_ratio * batch_size))
+        else:
+            num_offline = int(np.random.binomial(batch_size, n_off / (n_off + n_on)))
+        return num_offline, batch_size - num_offline
+
+    def _offline_chunks(self, starts: np.ndarray) -> tuple[np.ndarray, ...]:
+        rows = np.minimum(starts[:, None] + np.arange(self.horizon), self.offline_size - 1)
+        return self._assemble(
+            self.offline_observations[starts],
+            self.offline_actions[rows],
+            self.offline_next_observations[rows[:, -1]],
+            self.offline_rewards[rows],
+            self.offline_masks[rows],
+            self.offline_terminals[rows],
+        )
+
+    def _online_chunks(self, start_rows: np.ndarray, env_ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        newest = (self.pos - 1) % self.buffer_size
+        offsets = np.arange(self.horizon)
+        if self.full:
+            rows = (start_rows[:, None] + offsets) % self.buffer_size
+        else:
+            rows = np.minimum(start_rows[:, None] + offsets, newest)
+        envs = env_ids[:, None]
+        terminals = np.maximum(self.dones[rows, envs], (rows == newest).astype(np.float32))
+        obs = self.observations[start_rows, env_ids].reshape(len(start_rows), -1)
+        next_obs = self.next_observations[rows[:, -1], env_ids].reshape(len(start_rows), -1)
+        return self._assemble(
+            obs.astype(np.float32),
+            self.actions[rows, envs].astype(np.float32),
+            next_obs.astype(np.float32),
+            self.rewards[rows, envs],
+            self.online_masks()[rows, envs],
+            terminals,
+        )
+
+    def _assemble(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        next_obs: np.ndarray,
+        rewards: np.ndarray,
+        masks: np.ndarray,
+        terminals: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        reward_sums, cum_masks, valid = chunk_statistics(rewards, masks, terminals, self.gamma)
+        return obs, actions, next_obs, reward_sums[:, -1], cum_masks[:, -1], valid

@@ -1,0 +1,120 @@
+"""Flow-matching machinery: velocity field, one-step policy, Euler sampler and the BC flow loss.
+
+Notation as in the paper's Preliminaries: ``v_theta(t, s, x_t)`` is the velocity field, ``mu_theta(s, z)`` the
+output of the K-step Euler integration started at noise ``z``, ``mu_omega(s, z)`` the one-step policy.
+Actions are flat vectors of ``D = h * A`` dims (a single action when ``h = 1``), time-major for chunks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch as th
+from torch import nn
+
+from sb3_cfp.common.networks import build_mlp
+
+
+class VelocityField(nn.Module):
+    """The BC flow field ``v_theta(s, x_t, t)``: an MLP on ``concat(s, x_t, t)`` with the raw scalar time.
+
+    :param obs_dim: observation features
+    :param action_dim: flat (chunk) action dim D
+    :param hidden_dims: hidden widths (reference: 4 x 512)
+    :param layer_norm: LayerNorm in hidden layers (reference: off for actors)
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden_dims: Sequence[int], layer_norm: bool = False) -> None:
+        super().__init__()
+        self.action_dim = action_dim
+        self.net = build_mlp(obs_dim + action_dim + 1, hidden_dims, action_dim, layer_norm)
+
+    def forward(self, obs: th.Tensor, x: th.Tensor, t: th.Tensor) -> th.Tensor:
+        """:param obs: (..., obs_dim)
+        :param x: (..., D) point on the probability path
+        :param t: (..., 1) time in [0, 1]
+        """
+        return self.net(th.cat([obs, x, t], dim=-1))
+
+
+class OneStepPolicy(nn.Module):
+    """The one-step noise-conditioned policy ``mu_omega(s, z)`` of FQL/QCFQL (unsquashed output).
+
+    :param obs_dim: observation features
+    :param action_dim: flat (chunk) action dim D
+    :param hidden_dims: hidden widths
+    :param layer_norm: LayerNorm in hidden layers (reference: off)
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden_dims: Sequence[int], layer_norm: bool = False) -> None:
+        super().__init__()
+        self.action_dim = action_dim
+        self.net = build_mlp(obs_dim + action_dim, hidden_dims, action_dim, layer_norm)
+
+    def forward(self, obs: th.Tensor, z: th.Tensor) -> th.Tensor:
+        return self.net(th.cat([obs, z], dim=-1))
+
+
+def euler_times(num_steps: int) -> list[float]:
+    """The Euler time grid ``t_i = i / K`` for ``i = 0..K-1`` (t never reaches 1).
+
+    :param num_steps: K
+    """
+    if num_steps <= 0:
+        raise ValueError(f"flow_steps must be positive, got {num_steps}")
+    return [i / num_steps for i in range(num_steps)]
+
+
+def euler_integrate(
+    velocity_field: nn.Module, obs: th.Tensor, noise: th.Tensor, num_steps: int, clip: bool = True
+) -> th.Tensor:
+    """``mu_theta(s, z)``: integrate ``dx/dt = v(s, x, t)`` from ``x_0 = z`` with K Euler steps.
+
+    No clipping between steps; the result is clipped to [-1, 1] at the end when ``clip``. Gradients flow through
+    every step unless the caller runs this under ``torch.no_grad()`` (QCFQL-nstep backpropagates through it,
+    ``eq:qcfql_nstep_actor_loss``; distillation targets and samples do not).
+
+    :param velocity_field: ``v(obs, x, t)``
+    :param obs: (..., obs_dim)
+    :param noise: (..., D) starting noise z
+    :param num_steps: K
+    :param clip: clip the final point to [-1, 1]
+    """
+    x = noise
+    dt = 1.0 / num_steps
+    for t in euler_times(num_steps):
+        t_col = th.full((*x.shape[:-1], 1), t, dtype=x.dtype, device=x.device)
+        x = x + dt * velocity_field(obs, x, t_col)
+    return x.clamp(-1.0, 1.0) if clip else x
+
+
+def flow_matching_loss(
+    velocity_field: nn.Module,
+    obs: th.Tensor,
+    actions: th.Tensor,
+    valid: th.Tensor | None = None,
+    noise: th.Tensor | None = None,
+    times: th.Tensor | None = None,
+) -> th.Tensor:
+    """L_Flow(theta) of the Preliminaries: ``E ||v_theta(t, s, x_t) - (x_1 - x_0)||^2`` on the linear path.
+
+    ``x_t = (1 - t) x_0 + t x_1`` with ``x_0 ~ N(0, I)`` and one ``t ~ U[0, 1)`` per sample. The squared error is
+    a plain mean over batch and dims (no 1/2, no sum over dims). With chunks, ``valid`` (B, h) masks the error per
+    chunk step and the mean still divides by ``B * h * A`` (the reference convention, ``algorithms.md`` §2.1).
+
+    :param velocity_field: ``v(obs, x, t)``
+    :param obs: (B, obs_dim)
+    :param actions: (B, D) dataset (chunk) actions x_1, ``D = h * A``
+    :param valid: optional (B, h) per-step validity mask
+    :param noise: optional x_0 (B, D); drawn when None
+    :param times: optional t (B, 1); drawn when None
+    """
+    x1 = actions
+    x0 = th.randn_like(x1) if noise is None else noise
+    t = th.rand((x1.shape[0], 1), dtype=x1.dtype, device=x1.device) if times is None else times
+    x_t = (1.0 - t) * x0 + t * x1
+    err = (velocity_field(obs, x_t, t) - (x1 - x0)).pow(2)
+    if valid is not None:
+        horizon = valid.shape[1]
+        err = err.reshape(err.shape[0], horizon, -1) * valid.unsqueeze(-1)
+    return err.mean()

@@ -1,0 +1,224 @@
+"""MLPs and the batched critic ensemble, with the initialisation of the JAX references.
+
+Reference semantics (``algorithms.md`` §1): each hidden layer is Dense -> GELU (tanh approximation) -> LayerNorm
+(eps 1e-6, critics only); the output layer has neither; every weight is Xavier-uniform (gain 1), every bias zero.
+PyTorch's defaults (exact GELU, LN eps 1e-5, Kaiming-uniform init) all differ and are overridden here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch as th
+from torch import nn
+
+LAYER_NORM_EPS = 1e-6
+
+
+def init_linear_(layer: nn.Linear) -> None:
+    """Xavier-uniform weights and zero bias, in place (flax ``variance_scaling(1, 'fan_avg', 'uniform')``)."""
+    nn.init.xavier_uniform_(layer.weight)
+    if layer.bias is not None:
+        nn.init.zeros_(layer.bias)
+
+
+def build_mlp(
+    input_dim: int,
+    hidden_dims: Sequence[int],
+    output_dim: int,
+    layer_norm: bool = False,
+) -> nn.Sequential:
+    """An MLP ``[Linear -> GELU(tanh) -> (LayerNorm)] * len(hidden_dims) -> Linear`` with reference init.
+
+    :param input_dim: input features
+    :param hidden_dims: widths of the hidden layers
+    :param output_dim: output features
+    :param layer_norm: add a LayerNorm (eps 1e-6) after each hidden activation
+    """
+    layers: list[nn.Module] = []
+    last = input_dim
+    for width in hidden_dims:
+        layers += [nn.Linear(last, width), nn.GELU(approximate="tanh")]
+        if layer_norm:
+            layers.append(nn.LayerNorm(width, eps=LAYER_NORM_EPS))
+        last = width
+    layers.append(nn.Linear(last, output_dim))
+    mlp = nn.Sequential(*layers)
+    for module in mlp:
+        if isinstance(module, nn.Linear):
+            init_linear_(module)
+    return mlp
+
+
+class EnsembleLinear(nn.Module):
+    """E independent linear layers evaluated in one batched matmul.
+
+    :param num_members: ensemble size E
+    :param in_features: input features
+    :param out_features: output features
+    """
+
+    def __init__(self, num_members: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        self.num_members = num_members
+        self.in_features = in_features
+        self.out_features = out_features
+        self.weight = nn.Parameter(th.empty(num_members, in_features, out_features))
+        self.bias = nn.Parameter(th.empty(num_members, 1, out_features))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Independent Xavier-uniform draw per member, zero bias."""
+        bound = math.sqrt(6.0 / (self.in_features + self.out_features))
+        with th.no_grad():
+            self.weight.uniform_(-bound, bound)
+            self.bias.zero_()
+
+    def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
+        """:param x: (E, B, in_features)
+        :param detach_params: use the parameters without tracking their gradient (the input still is)
+        :return: (E, B, out_features)
+        """
+        weight, bias = (self.weight.detach(), self.bias.detach()) if detach_params else (self.weight, self.bias)
+        return th.baddbmm(bias, x, weight)
+
+
+class EnsembleLayerNorm(nn.Module):
+    """LayerNorm over the last dim with a separate affine transform per ensemble member.
+
+    :param num_members: ensemble size E
+    :param features: normalised features
+    :param eps: numerical epsilon (reference: 1e-6)
+    """
+
+    def __init__(self, num_members: int, features: int, eps: float = LAYER_NORM_EPS) -> None:
+        super().__init__()
+        self.features = features
+        self.eps = eps
+        self.weight = nn.Parameter(th.ones(num_members, 1, features))
+        self.bias = nn.Parameter(th.zeros(num_members, 1, features))
+
+    def reset_parameters(self) -> None:
+        with th.no_grad():
+            self.weight.fill_(1.0)
+            self.bias.zero_()
+
+    def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
+        weight, bias = (self.weight.detach(), self.bias.detach()) if detach_params else (self.weight, self.bias)
+        x = nn.functional.layer_norm(x, (self.features,), eps=self.eps)
+        return x * weight + bias
+
+
+class EnsembleMLP(nn.Module):
+    """E independently initialised MLPs on the same input, evaluated as one batched network.
+
+    Same layer order as :func:`build_mlp`. The output layer has ``output_dim`` units per member.
+
+    :param num_members: ensemble size E
+    :param input_dim: input features
+    :param hidden_dims: hidden widths
+    :param output_dim: output features per member
+    :param layer_norm: LayerNorm after each hidden activation
+    """
+
+    def __init__(
+        self,
+        num_members: int,
+        input_dim: int,
+        hidden_dims: Sequence[int],
+        output_dim: int = 1,
+        layer_norm: bool = True,
+    ) -> None:
+        super().__init__()
+        self.num_members = num_members
+        self.layers = nn.ModuleList()
+        self.norms = nn.ModuleList()
+        last = input_dim
+        for width in hidden_dims:
+            self.layers.append(EnsembleLinear(num_members, last, width))
+            self.norms.append(EnsembleLayerNorm(num_members, width) if layer_norm else nn.Identity())
+            last = width
+        self.output = EnsembleLinear(num_members, last, output_dim)
+        self.activation = nn.GELU(approximate="tanh")
+
+    def reset_parameters(self) -> None:
+        """Re-draw every parameter from the reference initialisation."""
+        for module in self.modules():
+            if isinstance(module, (EnsembleLinear, EnsembleLayerNorm)):
+                module.reset_parameters()
+
+    def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
+        """:param x: (B, input_dim), shared by all members, or (E, B, input_dim)
+        :param detach_params: evaluate without gradient into the parameters (gradient still reaches ``x``)
+        :return: (E, B, output_dim)
+        """
+        if x.dim() == 2:
+            x = x.unsqueeze(0).expand(self.num_members, -1, -1)
+        for layer, norm in zip(self.layers, self.norms):
+            x = self.activation(layer(x, detach_params))
+            x = norm(x, detach_params) if isinstance(norm, EnsembleLayerNorm) else x
+        return self.output(x, detach_params)
+
+
+class CriticEnsemble(nn.Module):
+    """Q_phi(s, a) for E members: ``concat(s, a) -> EnsembleMLP -> (E, B)``.
+
+    ``a`` is a single action (FQL) or a flattened action chunk of ``h * A`` dims (QC, QCFQL).
+
+    :param obs_dim: observation features
+    :param action_dim: (chunk) action features
+    :param hidden_dims: hidden widths (reference: 4 x 512)
+    :param num_critics: ensemble size E (paper: 2)
+    :param layer_norm: LayerNorm in hidden layers (reference: on)
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden_dims: Sequence[int],
+        num_critics: int = 2,
+        layer_norm: bool = True,
+    ) -> None:
+        super().__init__()
+        self.num_critics = num_critics
+        self.net = EnsembleMLP(num_critics, obs_dim + action_dim, hidden_dims, 1, layer_norm)
+
+    def reset_parameters(self) -> None:
+        self.net.reset_parameters()
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor, detach_params: bool = False) -> th.Tensor:
+        """:param obs: (..., obs_dim) with a leading batch dim B (and optionally N candidates: (B, N, obs_dim))
+        :param actions: (..., action_dim), same leading dims as ``obs``
+        :param detach_params: no gradient into phi (used by the actor's Q-loss)
+        :return: (E, ...) Q values
+        """
+        lead = obs.shape[:-1]
+        x = th.cat([obs, actions], dim=-1).reshape(-1, obs.shape[-1] + actions.shape[-1])
+        q = self.net(x, detach_params).squeeze(-1)
+        return q.reshape(self.num_critics, *lead)
+
+
+def aggregate_q(q: th.Tensor, how: str) -> th.Tensor:
+    """Aggregate ensemble values over the member axis 0 (``q_agg`` of the references: 'mean' or 'min').
+
+    :param q: (E, ...) values
+    :param how: 'mean' or 'min'
+    """
+    if how == "mean":
+        return q.mean(dim=0)
+    if how == "min":
+        return q.min(dim=0).values
+    raise ValueError(f"q_agg must be 'mean' or 'min', got {how!r}")
+
+
+@th.no_grad()
+def polyak_update_(params: Sequence[th.Tensor], target_params: Sequence[th.Tensor], tau: float) -> None:
+    """``target <- tau * params + (1 - tau) * target`` in place, fused over all tensors.
+
+    :param params: source tensors
+    :param target_params: target tensors, same order and shapes
+    :param tau: interpolation factor in (0, 1]
+    """
+    th._foreach_lerp_(list(target_params), list(params), tau)

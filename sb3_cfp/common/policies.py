@@ -1,0 +1,206 @@
+"""The policy shared by all flow algorithms: it owns every network and optimiser, and executes chunks.
+
+Each algorithm's ``policies.py`` subclasses :class:`FlowPolicy` to say whether it owns a one-step policy and how
+it turns an observation into an action chunk (:meth:`FlowPolicy.sample_chunks`); that same method provides the
+TD-target action ``a' ~ pi(.|s_{t+h})`` in every algorithm.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+
+from sb3_cfp.common.chunking import ActionQueue
+from sb3_cfp.common.flow import OneStepPolicy, VelocityField
+from sb3_cfp.common.networks import CriticEnsemble
+
+DEFAULT_ARCH = [512, 512, 512, 512]
+
+
+class FlowPolicy(BasePolicy):
+    """Flow actor(s) + critic ensemble + target critic, with open-loop chunk execution in :meth:`predict`.
+
+    :param observation_space: flat Box observation space
+    :param action_space: Box action space of one primitive action (A dims)
+    :param lr_schedule: learning-rate schedule (one value for actor and critic, as in the references)
+    :param net_arch: hidden widths of the actor networks (reference: 4 x 512)
+    :param critic_arch: hidden widths of the critic (default: ``net_arch``)
+    :param n_critics: critic ensemble size E
+    :param horizon: action chunk length h (the networks see ``D = h * A`` action dims)
+    :param flow_steps: Euler steps K of the BC flow
+    :param use_one_step: own a one-step policy ``mu_omega`` (FQL, QCFQL)
+    :param q_agg: how target values (and best-of-N scores) aggregate the ensemble: 'mean' or 'min'
+    :param actor_layer_norm: LayerNorm in actor hidden layers (reference: off)
+    :param critic_layer_norm: LayerNorm in critic hidden layers (reference: on)
+    :param deterministic_noise: if True, ``predict(..., deterministic=True)`` uses z = 0; if False (default, the
+        references' protocol), ``deterministic`` is ignored and actions always come from sampled noise
+    :param optimizer_class: optimiser class (Adam)
+    :param optimizer_kwargs: extra optimiser arguments
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | None = None,
+        critic_arch: list[int] | None = None,
+        n_critics: int = 2,
+        horizon: int = 1,
+        flow_steps: int = 10,
+        use_one_step: bool = True,
+        q_agg: str = "mean",
+        actor_layer_norm: bool = False,
+        critic_layer_norm: bool = True,
+        deterministic_noise: bool = False,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+        )
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+            raise TypeError(f"flow policies need a flat Box observation space, got {observation_space}")
+        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
+            raise TypeError(f"flow policies need a flat Box action space, got {action_space}")
+        if q_agg not in ("mean", "min"):
+            raise ValueError(f"q_agg must be 'mean' or 'min', got {q_agg!r}")
+        for name, value in (("horizon", horizon), ("flow_steps", flow_steps), ("n_critics", n_critics)):
+            if int(value) < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        self.net_arch = list(DEFAULT_ARCH if net_arch is None else net_arch)
+        self.critic_arch = list(self.net_arch if critic_arch is None else critic_arch)
+        self.n_critics = int(n_critics)
+        self.horizon = int(horizon)
+        self.flow_steps = int(flow_steps)
+        self.use_one_step = bool(use_one_step)
+        self.q_agg = q_agg
+        self.actor_layer_norm = actor_layer_norm
+        self.critic_layer_norm = critic_layer_norm
+        self.deterministic_noise = deterministic_noise
+        self.obs_dim = int(observation_space.shape[0])
+        self.primitive_action_dim = int(action_space.shape[0])
+        self.chunk_dim = self.horizon * self.primitive_action_dim
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.actor_bc_flow = VelocityField(self.obs_dim, self.chunk_dim, self.net_arch, self.actor_layer_norm)
+        self.actor_onestep = (
+            OneStepPolicy(self.obs_dim, self.chunk_dim, self.net_arch, self.actor_layer_norm)
+            if self.use_one_step
+            else None
+        )
+        self.critic = self._make_critic()
+        self.critic_target = self._make_critic()
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.actor_optimizer = self.optimizer_class(self.actor_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic_optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def _make_critic(self) -> CriticEnsemble:
+        return CriticEnsemble(self.obs_dim, self.chunk_dim, self.critic_arch, self.n_critics, self.critic_layer_norm)
+
+    def actor_parameters(self) -> list[th.nn.Parameter]:
+        """Parameters of the BC flow (theta) and, if owned, the one-step policy (omega)."""
+        params = list(self.actor_bc_flow.parameters())
+        if self.actor_onestep is not None:
+            params += list(self.actor_onestep.parameters())
+        return params
+
+    def reset_critic(self, lr: float | None = None) -> None:
+        """Re-initialise critic and target from scratch and give the critic a fresh optimiser (CFP warm-up start).
+
+        Modules are re-initialised in place, so references to ``policy.critic`` stay valid.
+
+        :param lr: learning rate of the new optimiser (default: the current one)
+        """
+        lr = self.critic_optimizer.param_groups[0]["lr"] if lr is None else lr
+        self.critic.reset_parameters()
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_optimizer = self.optimizer_class(self.critic.parameters(), lr=lr, **self.optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            net_arch=self.net_arch,
+            critic_arch=self.critic_arch,
+            n_critics=self.n_critics,
+            horizon=self.horizon,
+            flow_steps=self.flow_steps,
+            use_one_step=self.use_one_step,
+            q_agg=self.q_agg,
+            actor_layer_norm=self.actor_layer_norm,
+            critic_layer_norm=self.critic_layer_norm,
+            deterministic_noise=self.deterministic_noise,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+    # ------------------------------------------------------------------ acting
+    def sample_noise(self, batch_shape: tuple[int, ...], deterministic: bool = False) -> th.Tensor:
+        """Policy noise z ~ N(0, I_D) (zeros when ``deterministic`` and ``deterministic_noise``)."""
+        shape = (*batch_shape, self.chunk_dim)
+        if deterministic and self.deterministic_noise:
+            return th.zeros(shape, device=self.device)
+        return th.randn(shape, device=self.device)
+
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        """Action chunks for a batch of observations, in [-1, 1], shape (B, h * A). Algorithm specific."""
+        raise NotImplementedError
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        chunks = self.sample_chunks(observation, deterministic)  # type: ignore[arg-type]
+        return chunks[:, : self.primitive_action_dim]
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: ActionQueue | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, ActionQueue | None]:
+        """Next primitive action for each env; with ``horizon > 1`` the chunk queue travels in ``state``.
+
+        :param observation: observation(s)
+        :param state: the :class:`ActionQueue` returned by the previous call (None at the start)
+        :param episode_start: (n_envs,) booleans; resets those envs' queues
+        :param deterministic: see ``deterministic_noise``
+        :return: (actions in the env's bounds, new state; None when ``horizon == 1``)
+        """
+        self.set_training_mode(False)
+        obs_tensor, vectorized_env = self.obs_to_tensor(observation)
+        n_envs = obs_tensor.shape[0]
+        if self.horizon == 1:
+            with th.no_grad():
+                scaled = self.sample_chunks(obs_tensor, deterministic).cpu().numpy()
+            queue = None
+        else:
+            queue = (
+                ActionQueue.empty(n_envs, self.horizon, self.primitive_action_dim) if state is None else state.copy()
+            )
+            if queue.n_envs != n_envs:
+                raise ValueError(f"action queue holds {queue.n_envs} envs but {n_envs} observations were given")
+            queue.reset(episode_start)
+            need = queue.needs_chunk()
+            if need.any():
+                with th.no_grad():
+                    chunks = self.sample_chunks(obs_tensor[th.as_tensor(need, device=obs_tensor.device)], deterministic)
+                queue.push(need, chunks.cpu().numpy().reshape(-1, self.horizon, self.primitive_action_dim))
+            scaled = queue.pop()
+        actions = self.unscale_action(scaled.astype(np.float32))
+        if not vectorized_env:
+            actions = actions.squeeze(axis=0)
+        return actions, queue

@@ -1,0 +1,87 @@
+"""Flow Q-Learning (FQL, arXiv:2502.02538) in the conventional O2O paradigm, and FQL_CFP.
+
+Actor objective (``eq:fql_actor_loss`` plus the BC flow loss of the Preliminaries)::
+
+    L = L_Flow(theta) + alpha * E ||mu_omega(s, z) - mu_theta(s, z)||^2 - E Q_phi(s, clip(mu_omega(s, z)))
+
+- ``mu_theta(s, z)`` is the clipped K-step Euler integration of the BC flow, computed without gradient: the
+  distillation target is a constant.
+- The Q term uses the ensemble *mean* with the critic's parameters detached: its gradient reaches omega through
+  the action only, never phi.
+- ``alpha`` weighs the distillation term (the "BC coefficient"; paper ``tab:task_specific_hyperparameters``).
+
+Critic: the shared TD loss (``eq:fql_critic_loss``) with ``a' = clip(mu_omega(s', z'))``.
+
+CFP (``FQL_CFP``): offline, ``L_Flow(theta) + alpha * distillation`` with no critic at all (``eq:actor_loss_bc``);
+warm-up (fresh critic, offline data only) and online use the full objective above.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch as th
+
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, _check_real
+from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
+from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.fql.policies import FQLPolicy
+
+
+class FQL(FlowOffPolicyAlgorithm):
+    """Flow Q-Learning, conventional offline-to-online: actor and critic are trained offline and kept online.
+
+    :param policy: 'MlpPolicy' or an :class:`~sb3_cfp.fql.policies.FQLPolicy` subclass
+    :param env: environment or env id
+    :param alpha: distillation weight (reference default 10; paper: 300 cube/scene, 1000 puzzle, 10000 robomimic)
+    :param normalize_q_loss: divide the Q-loss by ``stopgrad(mean |Q|)`` (FQL option, off in the papers)
+    :param kwargs: see :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`
+    """
+
+    policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": FQLPolicy}
+    default_horizon: ClassVar[int] = 1
+    default_alpha: ClassVar[float] = 10.0
+
+    def __init__(
+        self,
+        policy: str | type[FlowPolicy],
+        env: Any,
+        alpha: float | None = None,
+        normalize_q_loss: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        self.alpha = _check_real("alpha", self.default_alpha if alpha is None else alpha, 0.0, float("inf"))
+        self.normalize_q_loss = bool(normalize_q_loss)
+        super().__init__(policy, env, **kwargs)
+
+    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        policy = self.policy
+        obs, actions = batch.observations, batch.actions.flatten(1)
+        bc_flow_loss = flow_matching_loss(policy.actor_bc_flow, obs, actions, valid=batch.valid)
+        noise = th.randn_like(actions)
+        with th.no_grad():
+            target = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)
+        onestep = policy.actor_onestep(obs, noise)
+        distill_loss = (onestep - target).pow(2).mean()
+        loss = bc_flow_loss + self.alpha * distill_loss
+        info = {"bc_flow_loss": bc_flow_loss.detach(), "distill_loss": distill_loss.detach()}
+        if q_loss:
+            q = policy.critic(obs, onestep.clamp(-1.0, 1.0), detach_params=True).mean(dim=0)
+            q_term = -q.mean()
+            if self.normalize_q_loss:
+                q_term = q_term / q.abs().mean().detach().clamp_min(1e-6)
+            loss = loss + q_term
+            info["q_loss"] = q_term.detach()
+            info["q_pi"] = q.detach().mean()
+        return loss, info
+
+
+class FQL_CFP(FQL):
+    """FQL with Critic-Free Pretraining: BC flow + distillation offline, fresh critic + warm-up, then online.
+
+    ``FQL_CFP("MlpPolicy", env_id, offline_steps=..., warmup_steps=...).learn(n)`` runs all three phases;
+    ``pretrain_bc()`` and the :func:`~sb3_cfp.common.callbacks.reset_critic_and_warmup` callback run them by hand.
+    """
+
+    paradigm: ClassVar[str] = "cfp"

@@ -1,0 +1,96 @@
+"""QCFQL-nstep: QCFQL without the one-step policy; the Q-gradient is backpropagated through a 4-step flow.
+
+Actor objective (``eq:qcfql_nstep_actor_loss``)::
+
+    L(theta) = alpha * BC(theta) - E_{z} Q_phi(s_t, mu_theta(s_t, z)),   mu_theta = clip(Euler_4(v_theta; s_t, z))
+
+The Q term is differentiated through all T Euler steps into theta (critic parameters detached). Everything else
+(chunked critic, h-step TD target with ``a_{t+h} = mu_theta(s_{t+h}, z')`` sampled without gradient) is QCFQL's.
+
+**The BC term (an open point of the paper, decided here).** The paper writes ``||mu_theta(s_t, z) - a_t||^2`` with
+``z`` independent of the dataset chunk ``a_t``. Read literally this regresses every noise sample onto the data, so
+its minimiser maps all z to the conditional mean and the multimodal behaviour distribution collapses; the paper
+also calls QCFQL-nstep "a similar implementation of QCFQL", whose behaviour term is the flow-matching BC flow, and
+Alg. ``alg:our_cfp`` names the offline loss "BC flow loss". We therefore default to ``bc_loss="flow_matching"``:
+``BC(theta) = L_Flow(theta)`` (continuous ``t ~ U[0,1)``, target ``x_1 - x_0``, per-step ``valid`` mask). The
+literal reading is available as ``bc_loss="action_mse"``: ``mean ||mu_theta(s_t, z) - a_t||^2`` with gradient
+through the unrolled flow and the per-step ``valid`` mask.
+
+CFP (``QCFQLNStep_CFP``): offline only ``alpha * BC(theta)``, no critic (alpha merely rescales it); warm-up and
+online as O2O with ``eq:qcfqlnstepcfp_critic_loss``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch as th
+
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, _check_real
+from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
+from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.qcfql_nstep.policies import QCFQLNStepPolicy
+
+BC_LOSSES = ("flow_matching", "action_mse")
+
+
+class QCFQLNStep(FlowOffPolicyAlgorithm):
+    """QCFQL-nstep, conventional offline-to-online (default h = 5, T = 4 flow steps, alpha = 100).
+
+    :param policy: 'MlpPolicy' or a :class:`~sb3_cfp.qcfql_nstep.policies.QCFQLNStepPolicy` subclass
+    :param env: environment or env id
+    :param alpha: weight of the BC term (paper: 100 cube, 1000 puzzle, 300 scene, 10000 robomimic)
+    :param bc_loss: 'flow_matching' (default) or 'action_mse' (the literal reading, see the module docstring)
+    :param kwargs: see :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`
+    """
+
+    policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": QCFQLNStepPolicy}
+    default_horizon: ClassVar[int] = 5
+    default_flow_steps: ClassVar[int] = 4
+    uses_one_step: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        policy: str | type[FlowPolicy],
+        env: Any,
+        alpha: float = 100.0,
+        bc_loss: str = "flow_matching",
+        **kwargs: Any,
+    ) -> None:
+        self.alpha = _check_real("alpha", alpha, 0.0, float("inf"))
+        if bc_loss not in BC_LOSSES:
+            raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
+        self.bc_loss = bc_loss
+        super().__init__(policy, env, **kwargs)
+
+    def _bc_term(self, batch: ChunkSamples) -> th.Tensor:
+        policy = self.policy
+        obs, actions = batch.observations, batch.actions.flatten(1)
+        if self.bc_loss == "flow_matching":
+            return flow_matching_loss(policy.actor_bc_flow, obs, actions, valid=batch.valid)
+        sample = euler_integrate(policy.actor_bc_flow, obs, th.randn_like(actions), policy.flow_steps)
+        err = (sample - actions).pow(2).reshape(actions.shape[0], self.horizon, -1)
+        return (err * batch.valid.unsqueeze(-1)).mean()
+
+    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        policy = self.policy
+        bc = self._bc_term(batch)
+        loss = self.alpha * bc
+        info = {"bc_loss": bc.detach()}
+        if q_loss:
+            obs = batch.observations
+            noise = th.randn((obs.shape[0], policy.chunk_dim), device=obs.device)
+            actions = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)
+            q = policy.critic(obs, actions, detach_params=True).mean(dim=0)
+            q_term = -q.mean()
+            loss = loss + q_term
+            info["q_loss"] = q_term.detach()
+            info["q_pi"] = q.detach().mean()
+        return loss, info
+
+
+class QCFQLNStep_CFP(QCFQLNStep):
+    """QCFQL-nstep with Critic-Free Pretraining."""
+
+    paradigm: ClassVar[str] = "cfp"

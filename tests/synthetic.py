@@ -1,0 +1,73 @@
+"""A tiny point-mass env and an offline dataset for it, for fast algorithm tests (no simulator needed)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_cfp.datasets import OfflineDataset
+
+
+class PointEnv(gym.Env):
+    """2-D point that must reach a goal; success terminates; 30-step time limit via ``max_steps``."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, max_steps: int = 30, action_high: float = 1.0) -> None:
+        self.observation_space = spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        self.action_space = spaces.Box(-action_high, action_high, (2,), np.float32)
+        self.max_steps = max_steps
+        self._t = 0
+        self._pos = np.zeros(2)
+        self._goal = np.zeros(2)
+
+    def _obs(self) -> np.ndarray:
+        return np.concatenate([self._pos, self._goal]).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):  # type: ignore[override]
+        super().reset(seed=seed)
+        self._pos = self.np_random.uniform(-1, 1, 2)
+        self._goal = self.np_random.uniform(-1, 1, 2)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action):  # type: ignore[override]
+        a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        self._pos = self._pos + 0.2 * a / self.action_space.high
+        self._t += 1
+        dist = float(np.linalg.norm(self._pos - self._goal))
+        success = dist < 0.2
+        reward = 0.0 if success else -1.0
+        truncated = self._t >= self.max_steps and not success
+        return self._obs(), reward, success, truncated, {"is_success": success}
+
+
+def make_dataset(num_episodes: int = 20, seed: int = 0, max_steps: int = 30, noise: float = 0.3) -> OfflineDataset:
+    """Noisy-expert trajectories of :class:`PointEnv` with OGBench-like fields."""
+    env = PointEnv(max_steps=max_steps)
+    rng = np.random.default_rng(seed)
+    rows: dict[str, list] = {k: [] for k in ("observations", "actions", "rewards", "next_observations")}
+    terminals, masks = [], []
+    for ep in range(num_episodes):
+        obs, _ = env.reset(seed=seed * 1000 + ep)
+        done = False
+        while not done:
+            direction = obs[2:] - obs[:2]
+            action = np.clip(direction / (np.linalg.norm(direction) + 1e-6) + noise * rng.normal(size=2), -1, 1)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+            for key, value in zip(rows, (obs, action, reward, next_obs)):
+                rows[key].append(value)
+            terminals.append(float(done))
+            masks.append(0.0 if terminated else 1.0)
+            obs = next_obs
+    return OfflineDataset(
+        observations=np.asarray(rows["observations"], np.float32),
+        actions=np.asarray(rows["actions"], np.float32),
+        rewards=np.asarray(rows["rewards"], np.float32),
+        next_observations=np.asarray(rows["next_observations"], np.float32),
+        terminals=np.asarray(terminals, np.float32),
+        masks=np.asarray(masks, np.float32),
+        name="point-noisy-expert",
+    )
