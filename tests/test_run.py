@@ -21,10 +21,10 @@ def make_model(key: str, env=None, offline_steps: int = 6, warmup_steps: int = 4
         kwargs.setdefault("num_samples", 4)
     if key != "fql" and key != "fql_cfp":
         kwargs.setdefault("horizon", 3)
+    kwargs.setdefault("dataset", make_dataset(4))
     return cls(
         "MlpPolicy",
         env if env is not None else PointEnv(),
-        dataset=make_dataset(4),
         offline_steps=offline_steps,
         **{**TINY, **kwargs},
     )

@@ -182,6 +182,7 @@ class FlowPolicy(BasePolicy):
         """
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
+        obs_tensor = obs_tensor.float()  # e.g. OGBench declares float64 observations; the networks are float32
         n_envs = obs_tensor.shape[0]
         if self.horizon == 1:
             with th.no_grad():
