@@ -145,8 +145,12 @@ def main() -> None:
         )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"args": {k: str(v) for k, v in vars(args).items()}, "machine": platform.platform(),
-                "processor": platform.processor(), "torch": th.__version__}
+        meta = {
+            "args": {k: str(v) for k, v in vars(args).items()},
+            "machine": platform.platform(),
+            "processor": platform.processor(),
+            "torch": th.__version__,
+        }
         args.out.write_text(json.dumps({"meta": meta, "results": rows}, indent=2))
 
 

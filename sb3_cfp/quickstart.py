@@ -118,8 +118,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"[data] using the dataset in {args.data_dir}")
     except FileNotFoundError:
         print(f"[data] generating {args.episodes} {domain} play episodes into {args.data_dir} ({args.workers} workers)")
-        generate_play_dataset(domain, out_dir=args.data_dir, num_episodes=args.episodes, seed=args.seed,
-                              num_workers=args.workers)
+        generate_play_dataset(
+            domain, out_dir=args.data_dir, num_episodes=args.episodes, seed=args.seed, num_workers=args.workers
+        )
     print(f"[data] ready after {time.time() - t0:.0f} s")
 
     model = FQL_CFP(
@@ -140,8 +141,14 @@ def main(argv: list[str] | None = None) -> None:
     def record(online_steps: int) -> None:
         rate = evaluate_success(model, args.env, args.eval_episodes, seed=10_000 + len(points) * 100)
         k = int(round(rate * args.eval_episodes))
-        points.append({"online_steps": online_steps, "success_rate": rate, "ci95": wilson_interval(k, args.eval_episodes),
-                       "elapsed_s": time.time() - t0})
+        points.append(
+            {
+                "online_steps": online_steps,
+                "success_rate": rate,
+                "ci95": wilson_interval(k, args.eval_episodes),
+                "elapsed_s": time.time() - t0,
+            }
+        )
         print(f"[eval] online step {online_steps:>6}: success rate {rate:.2f} ({k}/{args.eval_episodes})")
 
     class PeriodicEval(BaseCallback):
@@ -154,13 +161,20 @@ def main(argv: list[str] | None = None) -> None:
             return True
 
     model.learn(args.online_steps, callback=PeriodicEval(), log_interval=10)
-    result = {"env": args.env, "algorithm": "FQL_CFP", "settings": vars(args) | {"data_dir": str(args.data_dir),
-              "out": str(args.out)}, "evaluations": points, "wall_time_s": time.time() - t0}
+    result = {
+        "env": args.env,
+        "algorithm": "FQL_CFP",
+        "settings": vars(args) | {"data_dir": str(args.data_dir), "out": str(args.out)},
+        "evaluations": points,
+        "wall_time_s": time.time() - t0,
+    }
     (args.out / "evaluations.json").write_text(json.dumps(result, indent=2))
     plot_curve(points, args.out / "learning_curve.png", f"FQL_CFP on {args.env}")
     model.save(args.out / "fql_cfp_model.zip")
-    print(f"[done] success rate {points[0]['success_rate']:.2f} after warm-up -> {points[-1]['success_rate']:.2f} "
-          f"after {args.online_steps} online steps; {time.time() - t0:.0f} s; outputs in {args.out}")
+    print(
+        f"[done] success rate {points[0]['success_rate']:.2f} after warm-up -> {points[-1]['success_rate']:.2f} "
+        f"after {args.online_steps} online steps; {time.time() - t0:.0f} s; outputs in {args.out}"
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,13 @@ def test_fql_cfp_eval_callback_reports_success(ogbench_data_dir, tmp_path) -> No
     )
     from sb3_cfp.envs.ogbench import make_ogbench_env
 
-    eval_cb = EvalCallback(make_ogbench_env(ENV_ID, max_episode_steps=10), eval_freq=5, n_eval_episodes=2,
-                           log_path=str(tmp_path), verbose=0)
+    eval_cb = EvalCallback(
+        make_ogbench_env(ENV_ID, max_episode_steps=10),
+        eval_freq=5,
+        n_eval_episodes=2,
+        log_path=str(tmp_path),
+        verbose=0,
+    )
     model.learn(10, callback=eval_cb)
     data = np.load(tmp_path / "evaluations.npz")
     assert "successes" in data.files and data["successes"].shape == (2, 2)
