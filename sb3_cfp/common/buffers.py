@@ -161,16 +161,18 @@ class ChunkReplayBuffer(ReplayBuffer):
                 f"offline actions have shape {dataset.actions.shape[1:]}, the buffer expects ({self.action_dim},)"
             )
         low, high = self.action_space.low, self.action_space.high
-        self.offline_observations = np.array(dataset.observations, dtype=np.float32)
-        self.offline_next_observations = np.array(dataset.next_observations, dtype=np.float32)
+        # np.asarray: no copy for float32 inputs (a 100M-transition dataset must not be held twice)
+        self.offline_observations = np.asarray(dataset.observations, dtype=np.float32)
+        self.offline_next_observations = np.asarray(dataset.next_observations, dtype=np.float32)
         if np.all(low == -1.0) and np.all(high == 1.0):
-            self.offline_actions = np.array(dataset.actions, dtype=np.float32)
+            self.offline_actions = np.asarray(dataset.actions, dtype=np.float32)
         else:
             self.offline_actions = (2.0 * (dataset.actions - low) / (high - low) - 1.0).astype(np.float32)
-        self.offline_rewards = np.array(dataset.rewards, dtype=np.float32).reshape(-1)
-        self.offline_terminals = np.array(dataset.terminals, dtype=np.float32).reshape(-1)
-        self.offline_masks = np.array(dataset.masks, dtype=np.float32).reshape(-1)
-        if self.offline_size:
+        self.offline_rewards = np.asarray(dataset.rewards, dtype=np.float32).reshape(-1)
+        self.offline_terminals = np.asarray(dataset.terminals, dtype=np.float32).reshape(-1)
+        self.offline_masks = np.asarray(dataset.masks, dtype=np.float32).reshape(-1)
+        if self.offline_size and self.offline_terminals[-1] != 1.0:
+            self.offline_terminals = self.offline_terminals.copy()
             self.offline_terminals[-1] = 1.0
 
     def online_masks(self) -> np.ndarray:

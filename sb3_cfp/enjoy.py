@@ -1,0 +1,42 @@
+"""RL Zoo's ``enjoy`` with the sb3-cfp algorithms and env ids registered.
+
+Example::
+
+    python -m sb3_cfp.enjoy --algo qcfql_cfp --env cube-triple-play-singletask-task4-v0 -f logs \\
+        --no-render -n 5000
+
+Every flag of ``python -m rl_zoo3.enjoy`` works (``--exp-id``, ``--load-best``, ``--load-checkpoint``,
+``--load-last-checkpoint``, ``-n``, ``--seed``, ...). Two notes for the flow algorithms:
+
+- actions are stochastic whatever ``--deterministic`` says (the paper's protocol), unless the model was built
+  with ``policy_kwargs: dict(deterministic_noise=True)``;
+- pass ``--no-render`` on a machine without a display (otherwise the env is built with ``render_mode="human"``).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run RL Zoo's ``enjoy()`` with sb3-cfp registered.
+
+    :param argv: arguments without the program name (default: ``sys.argv[1:]``)
+    """
+    from sb3_cfp.zoo import register_zoo
+
+    register_zoo()
+    import rl_zoo3.enjoy as zoo_enjoy
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    saved_argv = sys.argv
+    sys.argv = [saved_argv[0] if saved_argv else "sb3_cfp.enjoy", *args]
+    try:
+        zoo_enjoy.enjoy()
+    finally:
+        sys.argv = saved_argv
+
+
+if __name__ == "__main__":
+    main()

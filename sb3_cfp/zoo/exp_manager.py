@@ -1,0 +1,167 @@
+"""RL Zoo's ``ExperimentManager`` with what the flow algorithms need; every Zoo flag keeps its meaning.
+
+:class:`FlowExperimentManager` changes four things, and only for the keys of :data:`sb3_cfp.ALGORITHMS`:
+
+1. **Callbacks.** It adds :class:`~sb3_cfp.zoo.callbacks.ZooPhases` (offline / warm-up phases with a checkpoint
+   every ``--save-freq`` updates, then one evaluation at online step 0) and
+   :class:`~sb3_cfp.zoo.callbacks.CSVLoggerCallback` (``<run dir>/progress.csv``). With ``--save-replay-buffer``
+   the online checkpoints of ``--save-freq`` also save the replay buffer (``rl_model_replay_buffer_<n>_steps.pkl``;
+   RL Zoo itself only saves it with the final model).
+2. **Continuing (``-i``).** The replay buffer that belongs to the given zip is loaded: ``replay_buffer.pkl`` for a
+   final model, ``<prefix>_replay_buffer_<n>_steps.pkl`` for an online checkpoint. With
+   ``--truncate-last-trajectory`` (RL Zoo's default) the newest stored transition is marked as a time-limit
+   truncation, so that no action chunk runs from the interrupted episode into the next one.
+3. **Eval env kwargs.** The eval env gets the YAML's ``env_kwargs`` too (RL Zoo 2.9 passes them to the eval env
+   only when ``--env-kwargs`` is also given), unless ``--eval-env-kwargs`` is passed.
+4. **``-optimize`` without pandas.** The final report CSV needs pandas; without it the study still completes.
+
+Phase resumption itself needs nothing here: the phase reached (offline / warm-up / online) and its update counters
+are saved in every model zip, so ``learn()`` after loading continues the interrupted phase.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from typing import Any
+
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.utils import ALGOS
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_cfp.common.callbacks import ResetCriticAndWarmup
+from sb3_cfp.zoo.callbacks import CSVLoggerCallback, ZooPhases
+from sb3_cfp.zoo.tables import ALGORITHM_KEYS
+
+_CHECKPOINT_RE = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
+
+
+def replay_buffer_path(model_path: str) -> str | None:
+    """The replay buffer saved with a model zip, or None if there is none.
+
+    ``<dir>/<prefix>_<n>_steps.zip`` (a ``CheckpointCallback`` checkpoint) goes with
+    ``<dir>/<prefix>_replay_buffer_<n>_steps.pkl``; any other zip with ``<dir>/replay_buffer.pkl`` (RL Zoo's final
+    save). A phase checkpoint (``*_updates.zip``) has no buffer: it holds only offline data, which are reloaded.
+
+    :param model_path: path of the model zip
+    """
+    folder, name = os.path.split(model_path)
+    match = _CHECKPOINT_RE.match(name)
+    if match is not None:
+        candidate = os.path.join(folder, f"{match['prefix']}_replay_buffer_{match['steps']}_steps.pkl")
+    elif name.endswith("_updates.zip"):
+        return None
+    else:
+        candidate = os.path.join(folder, "replay_buffer.pkl")
+    return candidate if os.path.isfile(candidate) else None
+
+
+def close_last_online_episode(replay_buffer: ReplayBuffer) -> bool:
+    """Mark the newest online transition of each env as a time-limit truncation (if it ends no episode already).
+
+    A resumed run resets its envs, so the newest stored transition would otherwise be followed by the first step
+    of a different episode. Truncation keeps bootstrapping from it (mask 1) while ending chunks there.
+
+    :param replay_buffer: the loaded buffer
+    :return: whether a transition was marked
+    """
+    if not getattr(replay_buffer, "handle_timeout_termination", False):
+        return False
+    if replay_buffer.pos == 0 and not replay_buffer.full:
+        return False
+    newest = (replay_buffer.pos - 1) % replay_buffer.buffer_size
+    open_episode = replay_buffer.dones[newest] == 0
+    replay_buffer.timeouts[newest][open_episode] = 1.0
+    replay_buffer.dones[newest][open_episode] = 1.0
+    return bool(open_episode.any())
+
+
+class FlowExperimentManager(ExperimentManager):
+    """RL Zoo experiment manager that knows the flow algorithms' phases (see the module docstring).
+
+    Same constructor as :class:`rl_zoo3.exp_manager.ExperimentManager`.
+    """
+
+    @property
+    def is_flow_algo(self) -> bool:
+        """Whether the run uses one of the eight sb3-cfp variants."""
+        return self.algo in ALGORITHM_KEYS
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
+        """RL Zoo's preprocessing; the eval env also gets the YAML's ``env_kwargs`` unless ``--eval-env-kwargs``.
+
+        (RL Zoo 2.9 gives the YAML ``env_kwargs`` to the eval env only when ``--env-kwargs`` is also passed, so
+        the evaluation would otherwise run on a differently configured env, e.g. another time limit.)
+        """
+        result = super()._preprocess_hyperparams(hyperparams)
+        if self.is_flow_algo and self._eval_env_kwargs_args is None:
+            self.eval_env_kwargs = self.env_kwargs
+        return result
+
+    def create_callbacks(self) -> None:
+        """RL Zoo's callbacks, plus the phase runner and the CSV logger (flow algorithms only)."""
+        phase_save_freq = self.save_freq  # in updates; RL Zoo divides its own by n_envs (env steps)
+        super().create_callbacks()
+        if not self.is_flow_algo:
+            return
+        for callback in self.callbacks:
+            if isinstance(callback, CheckpointCallback):
+                callback.save_replay_buffer = self.save_replay_buffer
+        eval_callback = next((c for c in self.callbacks if isinstance(c, EvalCallback)), None)
+        # A YAML ``callback: sb3_cfp.ResetCriticAndWarmup`` keeps its settings: the phase runner applies them.
+        warmup = next((c for c in self.callbacks if isinstance(c, ResetCriticAndWarmup)), None)
+        self.callbacks.append(
+            ZooPhases(
+                save_freq=phase_save_freq,
+                save_path=self.save_path,
+                warmup_steps=None if warmup is None else warmup.warmup_steps,
+                q_loss=None if warmup is None else warmup.q_loss,
+                eval_callback=eval_callback,
+                progress_bar=True if self.show_progress else None,
+                verbose=self.verbose,
+            )
+        )
+        self.callbacks.append(CSVLoggerCallback(os.path.join(self.save_path, "progress.csv")))
+
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
+        """Load the ``-i`` model with the YAML keys, and the replay buffer that belongs to it."""
+        if not self.is_flow_algo:
+            return super()._load_pretrained_agent(hyperparams, env)
+        print("Loading pretrained agent")
+        kwargs = {k: v for k, v in hyperparams.items() if k not in ("policy", "policy_kwargs")}
+        model = ALGOS[self.algo].load(
+            self.trained_agent,
+            env=env,
+            seed=self.seed,
+            tensorboard_log=self.tensorboard_log,
+            verbose=self.verbose,
+            device=self.device,
+            **kwargs,
+        )
+        buffer_path = replay_buffer_path(self.trained_agent)
+        if buffer_path is not None:
+            print(f"Loading replay buffer {buffer_path}")
+            model.load_replay_buffer(buffer_path)
+            if self.truncate_last_trajectory:
+                close_last_online_episode(model.replay_buffer)
+        print(
+            f"Resuming in phase {model.phase!r}: offline updates {model.offline_updates}/{model.offline_steps}, "
+            f"warm-up updates {model.warmup_updates}/{model.warmup_steps}"
+        )
+        return model
+
+    def hyperparameters_optimization(self) -> None:
+        """RL Zoo's ``-optimize``; a missing pandas (needed only for the final CSV report) is not fatal.
+
+        The trials are complete at that point and kept in the study storage (``--storage``); the best trial has
+        been printed.
+        """
+        try:
+            super().hyperparameters_optimization()
+        except ImportError as exc:
+            if "pandas" not in str(exc):
+                raise
+            print(f"Optimization report not written ({exc}); the trials are in the study storage (--storage).")
