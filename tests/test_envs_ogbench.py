@@ -53,6 +53,7 @@ def test_spaces_match_dataset_and_is_success(ogbench_data_dir: Path) -> None:
     dataset = load_ogbench(TASK2, dataset_dir=ogbench_data_dir)
     check_spaces(dataset, env.observation_space, env.action_space)
     assert _time_limits(env) == [500]
+    assert env.unwrapped._success_timing == "post"  # the default (ogbench 1.1.x behaviour, see docs/ogbench.md)
     assert not any(isinstance(w, SparseRewardWrapper) for w in _wrappers(env))
     obs, _ = env.reset(seed=0)
     assert obs.shape == (37,)
@@ -166,6 +167,7 @@ def test_registration() -> None:
 
     env = gymnasium.make(TASK2)
     assert env.spec.max_episode_steps == 500 and _time_limits(env) == [500]  # gymnasium's TimeLimit only
+    assert env.unwrapped._success_timing == "post"
     env.reset(seed=0)
     _, _, _, _, info = env.step(env.action_space.sample())
     assert info["is_success"] is False
