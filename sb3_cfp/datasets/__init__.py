@@ -5,11 +5,13 @@ Loaders never touch torch or SB3. :func:`load_dataset` picks the loader from a n
 - OGBench singletask ids (``cube-double-play-singletask-task2-v0``, ...) -> :mod:`sb3_cfp.datasets.ogbench`
 - Robomimic ids (``lift-mh-low_dim``) or ``*.hdf5`` files in the robomimic layout -> :mod:`sb3_cfp.datasets.robomimic`
 - ``minari:<dataset_id>`` -> :mod:`sb3_cfp.datasets.minari`
+- ``*.npz`` files holding the :class:`OfflineDataset` fields (``OfflineDataset.save_npz``) -> :func:`load_npz`
+
+Raw OGBench files need the task for relabelling: use the env id with ``dataset_dir=...``.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 from sb3_cfp.datasets.core import (
@@ -18,6 +20,7 @@ from sb3_cfp.datasets.core import (
     OfflineDataset,
     check_spaces,
     clip_actions,
+    load_npz,
     sparsify_rewards,
     validate_dataset,
 )
@@ -29,6 +32,7 @@ __all__ = [
     "check_spaces",
     "clip_actions",
     "load_dataset",
+    "load_npz",
     "sparsify_rewards",
     "validate_dataset",
 ]
@@ -51,10 +55,20 @@ def load_dataset(name: str, **kwargs: Any) -> OfflineDataset:
         from sb3_cfp.datasets import robomimic as robomimic_loader
 
         return robomimic_loader.load_robomimic(name, **kwargs)
-    if "-singletask" in name or name.endswith(".npz") or os.path.isdir(name):
+    if "-singletask" in name:
         from sb3_cfp.datasets import ogbench as ogbench_loader
 
         return ogbench_loader.load_ogbench(name, **kwargs)
+    if name.endswith(".npz"):
+        try:
+            return load_npz(name, **kwargs)
+        except DatasetError as err:
+            if "missing required key" in str(err):
+                raise DatasetError(
+                    f"{err}. If {name!r} is an OGBench file, load it by its env id instead (the task decides the "
+                    "reward relabelling): load_dataset('<domain>-play-singletask-taskN-v0', dataset_dir=<its folder>)"
+                ) from err
+            raise
     raise DatasetError(
         f"no dataset loader recognises {name!r}: expected an OGBench singletask id "
         "('cube-double-play-singletask-task2-v0'), a Robomimic id ('lift-mh-low_dim') or hdf5 file, "

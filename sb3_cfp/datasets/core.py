@@ -28,6 +28,7 @@ runs from the offline data into whatever is stored after it.
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any
 
 import numpy as np
@@ -110,6 +111,13 @@ class OfflineDataset:
     def to_dict(self) -> dict[str, np.ndarray]:
         """The arrays as a plain dict (no copy)."""
         return {k: getattr(self, k) for k in ARRAY_FIELDS}
+
+    def save_npz(self, path: str | os.PathLike[str]) -> None:
+        """Write the arrays to an ``.npz`` file that :func:`load_npz` (and ``load_dataset(path)``) reads back.
+
+        :param path: output file
+        """
+        np.savez_compressed(path, **self.to_dict())
 
     def subset(self, num_transitions: int) -> OfflineDataset:
         """The first ``num_transitions`` rows (the last kept row becomes an episode end).
@@ -222,3 +230,18 @@ def sparsify_rewards(rewards: np.ndarray) -> np.ndarray:
     if np.any(rewards > 0):
         raise DatasetError("sparse transform expects non-positive rewards (OGBench singletask convention)")
     return -(rewards != 0).astype(np.float32)
+
+
+def load_npz(path: str | os.PathLike[str], name: str | None = None) -> OfflineDataset:
+    """Read an ``.npz`` file holding the :data:`ARRAY_FIELDS` arrays (as written by :meth:`OfflineDataset.save_npz`).
+
+    :param path: the file
+    :param name: dataset name (default: the file name)
+    :raises DatasetError: when a field is missing or malformed
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise DatasetError(f"dataset file {path!r} does not exist")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    return OfflineDataset.from_dict(arrays, name=name or os.path.basename(path), path=path)
