@@ -5,9 +5,11 @@ shipped with ogbench, seeded), trains FQL_CFP through its three phases, evaluate
 policy, as in the paper's protocol) after the warm-up and at fixed online intervals, and writes
 ``learning_curve.png`` / ``evaluations.json`` into ``--out``.
 
-The default task is ``scene-play-singletask-task1-v0`` (open the drawer and the window, sparse reward as in the
-paper). The budget is sized for a 2-core CPU (about 10-15 minutes): small networks, a small dataset and short
-phases. It is a demonstration of the pipeline, not a reproduction of the paper's numbers (those need the full
+The default task is ``scene-play-singletask-task1-v0`` (open the drawer and the window). The budget is sized for
+a 2-core CPU (about 12-15 minutes): 150 generated episodes, 3 x 256 networks and short phases. At this budget the
+paper's sparse Scene reward gives the fresh critic too little signal to show anything, so the demo trains with
+OGBench's dense singletask reward (``-(number of unsolved sub-tasks)``; ``--sparse`` restores the paper's
+setting). It is a demonstration of the pipeline, not a reproduction of the paper's numbers (those need the full
 1M + 1M-step runs of ``zoo_configs/`` on a GPU).
 """
 
@@ -38,11 +40,11 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def evaluate_success(model, env_id: str, episodes: int, seed: int) -> float:
+def evaluate_success(model, env_id: str, episodes: int, seed: int, **env_kwargs) -> float:
     """Success rate over ``episodes`` episodes of a fresh env, with the stochastic policy and open-loop chunks."""
     import gymnasium as gym
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **env_kwargs)
     successes = 0
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
@@ -57,7 +59,7 @@ def evaluate_success(model, env_id: str, episodes: int, seed: int) -> float:
     return successes / episodes
 
 
-def plot_curve(points: list[dict], path: Path, title: str) -> None:
+def plot_curve(points: list[dict], path: Path, title: str, bc_rate: float | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -70,6 +72,8 @@ def plot_curve(points: list[dict], path: Path, title: str) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(steps, rate, marker="o", label="FQL_CFP success rate")
     ax.fill_between(steps, low, high, alpha=0.25, label="95% CI (Wilson)")
+    if bc_rate is not None:
+        ax.axhline(bc_rate, color="gray", linestyle="--", label="after critic-free pretraining")
     ax.set_xlabel("online environment steps (0 = after offline + warm-up)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.02, 1.02)
@@ -85,13 +89,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="scene-play-singletask-task1-v0")
     parser.add_argument("--data-dir", type=Path, default=Path("data/ogbench-quickstart"))
-    parser.add_argument("--episodes", type=int, default=40, help="play episodes to generate if data are absent")
+    parser.add_argument("--episodes", type=int, default=150, help="play episodes to generate if data are absent")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--offline-steps", type=int, default=4000)
-    parser.add_argument("--warmup-steps", type=int, default=500)
-    parser.add_argument("--online-steps", type=int, default=4000)
-    parser.add_argument("--eval-every", type=int, default=2000)
-    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--offline-steps", type=int, default=10_000)
+    parser.add_argument("--warmup-steps", type=int, default=5_000)
+    parser.add_argument("--online-steps", type=int, default=3_000)
+    parser.add_argument("--eval-every", type=int, default=1_500)
+    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--sparse", action="store_true", help="the paper's sparse Scene reward (default: dense)")
     parser.add_argument("--width", type=int, default=256)
     parser.add_argument("--depth", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=256)
@@ -105,6 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     import torch as th
 
     th.set_num_threads(args.threads)
+    import gymnasium as gym
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_cfp import FQL_CFP
@@ -114,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     domain = domain_of(args.env)
     try:
-        load_ogbench(args.env, dataset_dir=args.data_dir)
+        load_ogbench(args.env, dataset_dir=args.data_dir, sparse=args.sparse)
         print(f"[data] using the dataset in {args.data_dir}")
     except FileNotFoundError:
         print(f"[data] generating {args.episodes} {domain} play episodes into {args.data_dir} ({args.workers} workers)")
@@ -125,8 +131,9 @@ def main(argv: list[str] | None = None) -> None:
 
     model = FQL_CFP(
         "MlpPolicy",
-        args.env,
-        dataset_kwargs={"dataset_dir": str(args.data_dir)},
+        gym.make(args.env, sparse=args.sparse),
+        dataset=args.env,
+        dataset_kwargs={"dataset_dir": str(args.data_dir), "sparse": args.sparse},
         offline_steps=args.offline_steps,
         warmup_steps=args.warmup_steps,
         alpha=args.alpha,
@@ -139,7 +146,9 @@ def main(argv: list[str] | None = None) -> None:
     points: list[dict] = []
 
     def record(online_steps: int) -> None:
-        rate = evaluate_success(model, args.env, args.eval_episodes, seed=10_000 + len(points) * 100)
+        rate = evaluate_success(
+            model, args.env, args.eval_episodes, seed=10_000 + len(points) * 100, sparse=args.sparse
+        )
         k = int(round(rate * args.eval_episodes))
         points.append(
             {
@@ -151,9 +160,13 @@ def main(argv: list[str] | None = None) -> None:
         )
         print(f"[eval] online step {online_steps:>6}: success rate {rate:.2f} ({k}/{args.eval_episodes})")
 
+    model.pretrain_bc()
+    bc_rate = evaluate_success(model, args.env, args.eval_episodes, seed=9_000, sparse=args.sparse)
+    print(f"[eval] after critic-free pretraining (BC only): success rate {bc_rate:.2f}")
+
     class PeriodicEval(BaseCallback):
         def _on_training_start(self) -> None:
-            record(0)  # after the offline phase and the warm-up (both run before this callback)
+            record(0)  # after the warm-up (it runs before this callback)
 
         def _on_step(self) -> bool:
             if self.num_timesteps % args.eval_every == 0:
@@ -169,11 +182,12 @@ def main(argv: list[str] | None = None) -> None:
         "wall_time_s": time.time() - t0,
     }
     (args.out / "evaluations.json").write_text(json.dumps(result, indent=2))
-    plot_curve(points, args.out / "learning_curve.png", f"FQL_CFP on {args.env}")
+    plot_curve(points, args.out / "learning_curve.png", f"FQL_CFP on {args.env}", bc_rate)
     model.save(args.out / "fql_cfp_model.zip")
     print(
-        f"[done] success rate {points[0]['success_rate']:.2f} after warm-up -> {points[-1]['success_rate']:.2f} "
-        f"after {args.online_steps} online steps; {time.time() - t0:.0f} s; outputs in {args.out}"
+        f"[done] success rate {bc_rate:.2f} after pretraining -> {points[0]['success_rate']:.2f} after warm-up -> "
+        f"{points[-1]['success_rate']:.2f}"
+        f" after {args.online_steps} online steps; {time.time() - t0:.0f} s; outputs in {args.out}"
     )
 
 
