@@ -175,6 +175,7 @@ def main(argv: list[str] | None = None) -> None:
 
     model.learn(args.online_steps, callback=PeriodicEval(), log_interval=10)
     result = {
+        "after_offline_success_rate": bc_rate,
         "env": args.env,
         "algorithm": "FQL_CFP",
         "settings": vars(args) | {"data_dir": str(args.data_dir), "out": str(args.out)},
