@@ -47,19 +47,32 @@ SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
 PHASES = ("offline", "warmup", "online")
 
 
-def _check_count(name: str, value: Any, minimum: int) -> int:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, np.integer))
-        and not (isinstance(value, float) and value.is_integer())
-    ):
+def check_count(name: str, value: Any, minimum: int) -> int:
+    """Validate an integer hyperparameter (integral floats such as YAML's ``1e6`` are accepted).
+
+    :param name: parameter name for the error message
+    :param value: the value
+    :param minimum: smallest allowed value
+    :raises ValueError: naming the parameter
+    """
+    integral = isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())
+    if isinstance(value, bool) or not integral:
         raise ValueError(f"{name} must be an integer, got {value!r}")
     if int(value) < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     return int(value)
 
 
-def _check_real(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:
+def check_real(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:
+    """Validate a real hyperparameter in ``[low, high]`` (``(low, high]`` with ``low_open``); NaN/inf are rejected.
+
+    :param name: parameter name for the error message
+    :param value: the value
+    :param low: lower bound
+    :param high: upper bound
+    :param low_open: exclude ``low`` itself
+    :raises ValueError: naming the parameter
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ValueError(f"{name} must be a number, got {value!r}")
     value = float(value)
@@ -154,11 +167,11 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             policy,
             env,
             learning_rate,
-            buffer_size=_check_count("buffer_size", buffer_size, 1),
-            learning_starts=_check_count("learning_starts", learning_starts, 0),
-            batch_size=_check_count("batch_size", batch_size, 1),
-            tau=_check_real("tau", tau, 0.0, 1.0, low_open=True),
-            gamma=_check_real("gamma", gamma, 0.0, 1.0),
+            buffer_size=check_count("buffer_size", buffer_size, 1),
+            learning_starts=check_count("learning_starts", learning_starts, 0),
+            batch_size=check_count("batch_size", batch_size, 1),
+            tau=check_real("tau", tau, 0.0, 1.0, low_open=True),
+            gamma=check_real("gamma", gamma, 0.0, 1.0),
             train_freq=train_freq,
             gradient_steps=gradient_steps,
             action_noise=action_noise,
@@ -174,15 +187,15 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box,),
         )
         if not callable(learning_rate):
-            _check_real("learning_rate", learning_rate, 0.0, math.inf, low_open=True)
+            check_real("learning_rate", learning_rate, 0.0, math.inf, low_open=True)
         self.dataset_kwargs = dict(dataset_kwargs or {})
         self.dataset: str | None = None
         self.in_memory_dataset: str | None = None  # name of an in-memory dataset (not saved with the model)
         self._dataset_obj: Any = None
         self.set_dataset(dataset)
-        self.offline_steps = _check_count("offline_steps", offline_steps, 0)
+        self.offline_steps = check_count("offline_steps", offline_steps, 0)
         if self.paradigm == "cfp":
-            self.warmup_steps = _check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
+            self.warmup_steps = check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
         else:
             if warmup_steps not in (None, 0):
                 raise ValueError(
@@ -191,15 +204,15 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
                 )
             self.warmup_steps = 0
         self.warmup_q_loss = bool(warmup_q_loss)
-        self.horizon = _check_count("horizon", self.default_horizon if horizon is None else horizon, 1)
-        self.flow_steps = _check_count("flow_steps", self.default_flow_steps if flow_steps is None else flow_steps, 1)
+        self.horizon = check_count("horizon", self.default_horizon if horizon is None else horizon, 1)
+        self.flow_steps = check_count("flow_steps", self.default_flow_steps if flow_steps is None else flow_steps, 1)
         if q_agg not in ("mean", "min"):
             raise ValueError(f"q_agg must be 'mean' or 'min', got {q_agg!r}")
         self.q_agg = q_agg
         if offline_ratio is not None:
-            _check_real("offline_ratio", offline_ratio, 0.0, 1.0)
+            check_real("offline_ratio", offline_ratio, 0.0, 1.0)
         self.offline_ratio = offline_ratio
-        self.phase_log_interval = _check_count("phase_log_interval", phase_log_interval, 1)
+        self.phase_log_interval = check_count("phase_log_interval", phase_log_interval, 1)
         self.policy_kwargs.update(
             horizon=self.horizon, flow_steps=self.flow_steps, q_agg=q_agg, use_one_step=self.uses_one_step
         )
@@ -326,7 +339,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if self.phase != "offline":
             raise RuntimeError(f"the offline phase is over (current phase: {self.phase})")
         remaining = self.offline_steps - self.offline_updates
-        steps = remaining if steps is None else min(_check_count("steps", steps, 1), remaining)
+        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
         self.ensure_offline_data()
         self._ensure_logger()
         critic = self.paradigm == "o2o"
@@ -372,7 +385,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if self.phase == "online":
             raise RuntimeError("the warm-up is over; the model is in the online phase")
         if warmup_steps is not None:
-            self.warmup_steps = _check_count("warmup_steps", warmup_steps, 0)
+            self.warmup_steps = check_count("warmup_steps", warmup_steps, 0)
         if q_loss is not None:
             self.warmup_q_loss = bool(q_loss)
         self.offline_done = True
@@ -383,7 +396,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             self._create_aliases()
             self.critic_reset_done = True
         remaining = max(self.warmup_steps - self.warmup_updates, 0)
-        steps = remaining if steps is None else min(_check_count("steps", steps, 1), remaining)
+        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
         self._run_updates(
             "warmup", steps, critic=True, q_loss=self.warmup_q_loss, source="offline", progress_bar=progress_bar
         )
@@ -429,7 +442,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param reset_num_timesteps: SB3 semantics
         :param progress_bar: progress bars for every phase
         """
-        _check_count("total_timesteps", total_timesteps, 1)
+        check_count("total_timesteps", total_timesteps, 1)
         callbacks = self._phase_callbacks(callback, progress_bar)
         self.ensure_offline_data()
         return super().learn(

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, _check_real
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_real
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -51,7 +51,7 @@ class FQL(FlowOffPolicyAlgorithm):
         normalize_q_loss: bool = False,
         **kwargs: Any,
     ) -> None:
-        self.alpha = _check_real("alpha", self.default_alpha if alpha is None else alpha, 0.0, float("inf"))
+        self.alpha = check_real("alpha", self.default_alpha if alpha is None else alpha, 0.0, float("inf"))
         self.normalize_q_loss = bool(normalize_q_loss)
         super().__init__(policy, env, **kwargs)
 

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, _check_count
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_count
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -38,7 +38,7 @@ class QC(FlowOffPolicyAlgorithm):
     backpropagates_q: ClassVar[bool] = False
 
     def __init__(self, policy: str | type[FlowPolicy], env: Any, num_samples: int = 32, **kwargs: Any) -> None:
-        self.num_samples = _check_count("num_samples", num_samples, 1)
+        self.num_samples = check_count("num_samples", num_samples, 1)
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
         policy_kwargs["num_samples"] = self.num_samples
         super().__init__(policy, env, policy_kwargs=policy_kwargs, **kwargs)

@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, _check_real
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_real
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -58,7 +58,7 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         bc_loss: str = "flow_matching",
         **kwargs: Any,
     ) -> None:
-        self.alpha = _check_real("alpha", alpha, 0.0, float("inf"))
+        self.alpha = check_real("alpha", alpha, 0.0, float("inf"))
         if bc_loss not in BC_LOSSES:
             raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
         self.bc_loss = bc_loss
