@@ -1,6 +1,6 @@
 """RL Zoo's ``ExperimentManager`` with what the flow algorithms need; every Zoo flag keeps its meaning.
 
-:class:`FlowExperimentManager` changes four things, and only for the keys of :data:`sb3_cfp.ALGORITHMS`:
+:class:`FlowExperimentManager` changes three things, and only for the keys of :data:`sb3_cfp.ALGORITHMS`:
 
 1. **Callbacks.** It adds :class:`~sb3_cfp.zoo.callbacks.ZooPhases` (offline / warm-up phases with a checkpoint
    every ``--save-freq`` updates, then one evaluation at online step 0) and
@@ -13,7 +13,6 @@
    truncation, so that no action chunk runs from the interrupted episode into the next one.
 3. **Eval env kwargs.** The eval env gets the YAML's ``env_kwargs`` too (RL Zoo 2.9 passes them to the eval env
    only when ``--env-kwargs`` is also given), unless ``--eval-env-kwargs`` is passed.
-4. **``-optimize`` without pandas.** The final report CSV needs pandas; without it the study still completes.
 
 Phase resumption itself needs nothing here: the phase reached (offline / warm-up / online) and its update counters
 are saved in every model zip, so ``learn()`` after loading continues the interrupted phase.
@@ -152,16 +151,3 @@ class FlowExperimentManager(ExperimentManager):
             f"warm-up updates {model.warmup_updates}/{model.warmup_steps}"
         )
         return model
-
-    def hyperparameters_optimization(self) -> None:
-        """RL Zoo's ``-optimize``; a missing pandas (needed only for the final CSV report) is not fatal.
-
-        The trials are complete at that point and kept in the study storage (``--storage``); the best trial has
-        been printed.
-        """
-        try:
-            super().hyperparameters_optimization()
-        except ImportError as exc:
-            if "pandas" not in str(exc):
-                raise
-            print(f"Optimization report not written ({exc}); the trials are in the study storage (--storage).")
