@@ -518,7 +518,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     def _gradient_step(self, batch: ChunkSamples, critic: bool, q_loss: bool) -> dict[str, th.Tensor]:
         """One update from the same pre-update parameters: both losses first, then both optimiser steps.
 
-        The target critic is moved toward the *pre-update* critic (``algorithms.md`` §6, the references' order).
+        The target critic is moved toward the *pre-update* critic (the references' order,
+        ``seohongpark/fql@agents/fql.py``).
         """
         info: dict[str, th.Tensor] = {}
         total = th.zeros((), device=self.device)

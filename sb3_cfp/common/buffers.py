@@ -1,6 +1,6 @@
 """The replay buffer: offline data kept beside an online ring, sampled as contiguous action chunks.
 
-Layout (``sb3-integration.md`` §2-§3b, ``algorithms.md`` §5.2):
+Layout (sampling semantics as ``ColinQiyangLi/qc@utils/datasets.py``, ``sample_sequence``):
 
 - the **online ring** is SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` storage, shape
   ``(buffer_size, n_envs, ...)``; each env column is its own contiguous stream. ``dones`` marks episode ends

@@ -1,4 +1,4 @@
-"""Open-loop execution of action chunks: one queue of pending actions per env (``algorithms.md`` §5.4).
+"""Open-loop execution of action chunks: one queue of pending actions per env (as ``ColinQiyangLi/qc@main.py``).
 
 A chunk of h actions is sampled when an env's queue is empty, one action is popped per env step, and the queue is
 cleared at every episode start, so a chunk cut by an episode end is discarded. The queue state is a plain

@@ -100,7 +100,8 @@ def flow_matching_loss(
 
     ``x_t = (1 - t) x_0 + t x_1`` with ``x_0 ~ N(0, I)`` and one ``t ~ U[0, 1)`` per sample. The squared error is
     a plain mean over batch and dims (no 1/2, no sum over dims). With chunks, ``valid`` (B, h) masks the error per
-    chunk step and the mean still divides by ``B * h * A`` (the reference convention, ``algorithms.md`` §2.1).
+    chunk step and the mean still divides by ``B * h * A`` (the reference convention,
+    ``ColinQiyangLi/qc@agents/acfql.py``).
 
     :param velocity_field: ``v(obs, x, t)``
     :param obs: (B, obs_dim)

@@ -1,7 +1,8 @@
 """MLPs and the batched critic ensemble, with the initialisation of the JAX references.
 
-Reference semantics (``algorithms.md`` §1): each hidden layer is Dense -> GELU (tanh approximation) -> LayerNorm
-(eps 1e-6, critics only); the output layer has neither; every weight is Xavier-uniform (gain 1), every bias zero.
+Reference semantics (``seohongpark/fql@utils/networks.py``): each hidden layer is Dense -> GELU (tanh
+approximation) -> LayerNorm (eps 1e-6, critics only); the output layer has neither; every weight is Xavier-uniform
+(gain 1), every bias zero.
 PyTorch's defaults (exact GELU, LN eps 1e-5, Kaiming-uniform init) all differ and are overridden here.
 """
 

@@ -214,7 +214,9 @@ def check_spaces(dataset: OfflineDataset, observation_space: Any, action_space: 
 
 
 def clip_actions(actions: np.ndarray, eps: float = 1e-5) -> np.ndarray:
-    """Clip dataset actions to ``[-1 + eps, 1 - eps]`` as the reference loaders do (``algorithms.md`` §2.3).
+    """Clip dataset actions to ``[-1 + eps, 1 - eps]`` as the reference loaders do.
+
+    Reference: ``ColinQiyangLi/qc@envs/env_utils.py``.
 
     :param actions: actions in [-1, 1]
     :param eps: margin

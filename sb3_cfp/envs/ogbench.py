@@ -5,7 +5,7 @@ registration: cube-double 500, cube-triple / cube-quadruple 1000, scene 750, puz
 
 - **success timing** ``"post"`` by default: reward, ``terminated`` and ``info["success"]`` describe s_{t+1}, the
   behaviour of ogbench 1.1.x that QC and FQL (the references the paper builds on) ran with. ogbench >= 1.2 defaults
-  to ``"pre"`` (they describe s_t, like the offline labels). See ``algorithms.md`` §0 and ``docs/ogbench.md``.
+  to ``"pre"`` (they describe s_t, like the offline labels). See seohongpark/ogbench#34 and ``docs/ogbench.md``.
 - the **sparse** transform (0 on full success, else -1), on by default for scene (the CFP paper) and for the
   ``<domain>-play-sparse-singletask-task<N>-v0`` ids;
 - ``info["is_success"]`` (a copy of ``info["success"]``) for SB3's ``EvalCallback``.

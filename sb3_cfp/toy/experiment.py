@@ -16,7 +16,7 @@ Metric: RMSE between the critic and the exact Q^{pi_hat_on} over all valid edges
 Q^{pi_hat_on} (and Q^{pi_hat_off}) are exact policy evaluations (:func:`sb3_cfp.toy.mdp.policy_evaluation`) of the
 flow's destination probabilities, estimated from ``n_policy_noises`` noises per state.
 
-Decisions on the points the appendix leaves open (``algorithms.md`` section 13.5), besides those recorded in
+Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``), besides those recorded in
 :mod:`sb3_cfp.toy.mdp` and :mod:`sb3_cfp.toy.networks`:
 
 * **Flow updates for pi_hat_off**: ``offline_flow_updates`` (default 500, the table's "Offline updates 500" read as

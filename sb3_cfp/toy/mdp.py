@@ -15,7 +15,7 @@ Representation. An action at ``s`` *is* its destination ``s'`` (the dynamics are
 ``pi[s, s']`` whose mass lies on the valid successors; the rows of the terminals are all zero. Edge vectors follow
 the order of :attr:`ToyMDP.edges` (row-major over ``(s, s')``).
 
-Decisions on the points the appendix leaves open (``algorithms.md`` section 13.5):
+Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``):
 
 * **Terminal-edge rewards.** A transition *into* state 0 or 15 receives only the terminal reward (-8 or +12), not
   the -0.05 base reward, the hazard penalty or an edge cost. This is the literal reading of "transitions into states

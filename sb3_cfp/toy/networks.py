@@ -6,7 +6,7 @@
 * :class:`Critic`: one-hot state (16) concatenated with the 2-D destination embedding, one tanh hidden layer of 48,
   a scalar output; TD loss with a' ~ pi_hat(.|s') and a Polyak target, tau = 0.02 (:func:`td_update`).
 
-Decisions on the points the appendix leaves open (``algorithms.md`` section 13.5):
+Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``):
 
 * **Optimiser**: Adam (PyTorch defaults besides the learning rate) for both networks.
 * **Actor activation and state encoding**: GELU (tanh approximation, as in the repo's FQL actors), no LayerNorm;

@@ -189,7 +189,7 @@ DESIGN_HYPERPARAMETERS: dict[str, Any] = {
     "q_agg": "mean",
     "phase_log_interval": 5_000,
 }
-"""Settings the paper leaves open, taken from the QC reference (``algorithms.md`` §7.1, §10.4): online capacity
+"""Settings the paper leaves open, taken from the QC reference (``ColinQiyangLi/qc@main.py``): online capacity
 1M (it holds every online step; the offline data are kept beside it), 5000 online steps before the first online
 update (``--start_training``), one update per env step (UTD 1), ensemble mean in TD targets, logging every 5000
 offline / warm-up updates (``--log_interval``)."""
