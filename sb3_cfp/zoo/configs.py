@@ -15,18 +15,10 @@ from typing import Any
 
 import yaml
 
+from sb3_cfp import ALGORITHM_NAMES
 from sb3_cfp.zoo.tables import ALGORITHM_KEYS, zoo_config
 
-CLASS_NAMES: dict[str, str] = {
-    "fql": "FQL",
-    "fql_cfp": "FQL_CFP",
-    "qc": "QC",
-    "qc_cfp": "QC_CFP",
-    "qcfql": "QCFQL",
-    "qcfql_cfp": "QCFQL_CFP",
-    "qcfql_nstep": "QCFQLNStep",
-    "qcfql_nstep_cfp": "QCFQLNStep_CFP",
-}
+CLASS_NAMES: dict[str, str] = ALGORITHM_NAMES
 
 
 def default_config_dir() -> Path:
