@@ -175,11 +175,16 @@ class ChunkReplayBuffer(ReplayBuffer):
             self.offline_terminals = self.offline_terminals.copy()
             self.offline_terminals[-1] = 1.0
 
-    def online_masks(self) -> np.ndarray:
-        """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps)."""
+    def online_masks(self, rows: Any = slice(None), envs: Any = slice(None)) -> np.ndarray:
+        """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps).
+
+        :param rows: row index (array) to read; all rows by default
+        :param envs: env index (array) to read, broadcast with ``rows``; all envs by default
+        """
+        dones = self.dones[rows, envs]
         if not self.handle_timeout_termination:
-            return 1.0 - self.dones
-        return 1.0 - self.dones * (1.0 - self.timeouts)
+            return 1.0 - dones
+        return 1.0 - dones * (1.0 - self.timeouts[rows, envs])
 
     # ------------------------------------------------------------------ sampling
     def sample(  # type: ignore[override]
@@ -248,7 +253,7 @@ class ChunkReplayBuffer(ReplayBuffer):
             self.actions[rows, envs].astype(np.float32),
             next_obs.astype(np.float32),
             self.rewards[rows, envs],
-            self.online_masks()[rows, envs],
+            self.online_masks(rows, envs),
             terminals,
         )
 
