@@ -3,11 +3,11 @@
 1. **Data.** A noisy waypoint controller (breadth-first search over the maze cells, then a PD controller towards the
    next cell centre) collects episodes on ``PointMaze_UMaze-v3`` with ``continuing_task=False`` (the episode
    terminates when the ball reaches the goal, sparse reward 1 there) and a 300-step time limit. The episodes are
-   written as a local Minari dataset with :func:`sb3_cfp.datasets.minari.write_minari_dataset`
+   written as a local Minari dataset with :func:`sb3_cfp.sources.minari.load.write_minari_dataset`
    (``minari.create_dataset_from_buffers`` with the hdf5 backend; no jax, no network).
 2. **Loading.** ``load_dataset("minari:<id>", dataset_dir=...)`` flattens the Dict observations in
    ``gymnasium.spaces.flatten`` order (``achieved_goal``, ``desired_goal``, ``observation``: 8-d) and checks them
-   against the recorded env; :func:`sb3_cfp.envs.minari.make_minari_env` gives the matching flattened env.
+   against the recorded env; :func:`sb3_cfp.sources.minari.env.make_minari_env` gives the matching flattened env.
 3. **Training.** ``FQL_CFP``: offline BC-flow + distillation (no critic), fresh critic + warm-up on the offline
    data, then online fine-tuning; finally a short evaluation (success rate over a few episodes).
 
@@ -175,8 +175,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from sb3_cfp import FQL_CFP
     from sb3_cfp.datasets import load_dataset
-    from sb3_cfp.datasets.minari import list_local_minari_datasets, write_minari_dataset
-    from sb3_cfp.envs.minari import make_minari_env
+    from sb3_cfp.sources.minari.env import make_minari_env
+    from sb3_cfp.sources.minari.facts import list_local_minari_datasets
+    from sb3_cfp.sources.minari.load import write_minari_dataset
 
     dataset_dir = args.dataset_dir or tempfile.mkdtemp(prefix="sb3_cfp_minari_")
     start = time.perf_counter()

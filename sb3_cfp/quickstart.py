@@ -114,7 +114,9 @@ def main(argv: list[str] | None = None) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_cfp import FQL_CFP
-    from sb3_cfp.datasets.ogbench import domain_of, generate_play_dataset, load_ogbench
+    from sb3_cfp.sources.ogbench.facts import domain_of
+    from sb3_cfp.sources.ogbench.generate import generate_play_dataset
+    from sb3_cfp.sources.ogbench.load import load_ogbench
 
     t0 = time.time()
     args.out.mkdir(parents=True, exist_ok=True)

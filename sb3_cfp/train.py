@@ -24,8 +24,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from sb3_cfp import registry
 from sb3_cfp.zoo.configs import default_config_dir
-from sb3_cfp.zoo.tables import ALGORITHM_KEYS
 
 PAPER_EVAL_FREQ = 100_000
 """Online env steps between evaluations (the references' ``--eval_interval``)."""
@@ -51,7 +51,7 @@ def with_flow_defaults(args: Sequence[str]) -> list[str]:
     """
     args = list(args)
     algo = _selected_algo(args)
-    if algo not in ALGORITHM_KEYS:
+    if algo not in registry.KEYS:
         return args
     defaults = ["--eval-freq", str(PAPER_EVAL_FREQ), "--eval-episodes", str(PAPER_EVAL_EPISODES)]
     config = default_config_dir() / f"{algo}.yml"

@@ -34,7 +34,7 @@ def ogbench_data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     Treat the files as read-only.
     """
     pytest.importorskip("ogbench")
-    from sb3_cfp.datasets.ogbench import generate_play_dataset
+    from sb3_cfp.sources.ogbench.generate import generate_play_dataset
 
     out = tmp_path_factory.mktemp("ogbench_data")
     generate_play_dataset(TINY_OGBENCH_DOMAIN, out_dir=out, num_workers=1, progress=False, **TINY_OGBENCH_KWARGS)

@@ -7,8 +7,7 @@ import copy
 import numpy as np
 import pytest
 import torch as th
-from synthetic import PointEnv
-from test_run import make_model
+from helpers import PointEnv, make_model
 
 from sb3_cfp import ALGORITHMS
 from sb3_cfp.common.buffers import ChunkSamples
@@ -257,7 +256,7 @@ def test_policy_is_stochastic_by_default_and_deterministic_noise_option() -> Non
 def test_actions_respect_non_unit_action_bounds() -> None:
     model = make_model("qcfql", env=PointEnv(action_high=2.0))
     model.ensure_offline_data()
-    from synthetic import make_dataset
+    from helpers import make_dataset
 
     np.testing.assert_allclose(model.replay_buffer.offline_actions, make_dataset(4).actions / 2.0, atol=1e-6)
     th.manual_seed(0)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
+from helpers import PointEnv, make_model
 from stable_baselines3.common.vec_env import DummyVecEnv
-from synthetic import PointEnv
-from test_run import make_model
 
 from sb3_cfp.common.chunking import ActionQueue
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import PointEnv, make_dataset
-from test_run import make_model
+from helpers import PointEnv, make_dataset, make_model
 
 from sb3_cfp import FQL, FQL_CFP, QC, QCFQLNStep
 from sb3_cfp.datasets import DatasetError, OfflineDataset

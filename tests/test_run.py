@@ -4,30 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import PointEnv, make_model
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv
-from synthetic import PointEnv, make_dataset
 
 from sb3_cfp import ALGORITHMS
-
-TINY = dict(batch_size=16, policy_kwargs=dict(net_arch=[16, 16]), seed=0, phase_log_interval=5)
-
-
-def make_model(key: str, env=None, offline_steps: int = 6, warmup_steps: int = 4, **kwargs):
-    cls = ALGORITHMS[key]
-    if cls.paradigm == "cfp":
-        kwargs.setdefault("warmup_steps", warmup_steps)
-    if key.startswith("qc") and not key.startswith("qcfql"):
-        kwargs.setdefault("num_samples", 4)
-    if key != "fql" and key != "fql_cfp":
-        kwargs.setdefault("horizon", 3)
-    kwargs.setdefault("dataset", make_dataset(4))
-    return cls(
-        "MlpPolicy",
-        env if env is not None else PointEnv(),
-        offline_steps=offline_steps,
-        **{**TINY, **kwargs},
-    )
 
 
 @pytest.mark.parametrize("key", sorted(ALGORITHMS))

@@ -44,7 +44,7 @@ def test_fql_cfp_eval_callback_reports_success(ogbench_data_dir, tmp_path) -> No
         policy_kwargs=dict(net_arch=[16, 16]),
         seed=0,
     )
-    from sb3_cfp.envs.ogbench import make_ogbench_env
+    from sb3_cfp.sources.ogbench.env import make_ogbench_env
 
     eval_cb = EvalCallback(
         make_ogbench_env(ENV_ID, max_episode_steps=10),

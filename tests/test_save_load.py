@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from synthetic import PointEnv, make_dataset
-from test_run import make_model
+from helpers import PointEnv, make_dataset, make_model
 
 from sb3_cfp import ALGORITHMS
 

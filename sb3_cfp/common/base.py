@@ -1,29 +1,19 @@
-"""The off-policy algorithm shared by every flow method: phase bookkeeping, updates, chunked acting, save lists.
+"""The off-policy algorithm shared by every flow method: the phase schedule, one update loop, chunked acting.
 
-Phases (paper Alg. ``alg:trad_o2o`` and ``alg:our_cfp``):
+A ``*_CFP`` class differs from its O2O sibling only by its ``paradigm``, i.e. by which phases run and which losses
+are on in each (:func:`~sb3_cfp.common.phases.phase_losses`). ``learn()`` -- the only call RL Zoo makes -- first
+runs whatever phase has not run yet (through the callbacks of :mod:`sb3_cfp.common.callbacks`), then does online
+fine-tuning. Warm-up updates involve no env steps and do not count toward ``total_timesteps``.
 
-==========  ==========================================  ==============================================
-phase       conventional O2O (``paradigm = "o2o"``)       Critic-Free Pretraining (``paradigm = "cfp"``)
-==========  ==========================================  ==============================================
-offline     actor + critic on D (``pretrain()``)          actor offline loss only, no critic
-                                                         (``pretrain_bc()``)
-warm-up     --                                          fresh critic, actor + critic on D only
-                                                         (``reset_critic_and_warmup()``)
-online      actor + critic on B = D + online data        same
-==========  ==========================================  ==============================================
-
-The paradigm is a class attribute: a ``*_CFP`` class differs from its O2O sibling only by which phases run and
-which losses are on in each. ``learn()`` -- the only call RL Zoo makes -- first runs whatever phase has not run
-yet (through the callbacks of :mod:`sb3_cfp.common.callbacks`), then does online fine-tuning. Warm-up updates
-involve no env steps and do not count toward ``total_timesteps``.
-
-An algorithm subclass provides only :meth:`FlowOffPolicyAlgorithm._actor_loss` (its actor objective); the TD
-loss, whose target action is ``policy.sample_chunks(s_{t+h})``, is shared.
+One update, from the buffer to the optimiser step (:meth:`FlowOffPolicyAlgorithm._update`):
+``replay_buffer.sample`` -> the algorithm's ``_actor_loss`` and the shared TD loss
+:meth:`~FlowOffPolicyAlgorithm._critic_loss` (both from the same pre-update parameters) -> one backward pass ->
+Polyak update of the target toward the pre-update critic -> the optimiser steps. An algorithm subclass provides
+only its actor objective.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
@@ -31,7 +21,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -40,46 +30,19 @@ from stable_baselines3.common.utils import configure_logger
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import aggregate_q, polyak_update_
+from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.validation import (
+    check_count,
+    check_env_id,
+    check_offline_ratio,
+    check_positive_real,
+    check_q_agg,
+    check_real,
+)
+from sb3_cfp.datasets import DatasetRef, check_spaces
 
 SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
-
-PHASES = ("offline", "warmup", "online")
-
-
-def check_count(name: str, value: Any, minimum: int) -> int:
-    """Validate an integer hyperparameter (integral floats such as YAML's ``1e6`` are accepted).
-
-    :param name: parameter name for the error message
-    :param value: the value
-    :param minimum: smallest allowed value
-    :raises ValueError: naming the parameter
-    """
-    integral = isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())
-    if isinstance(value, bool) or not integral:
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if int(value) < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def check_real(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:
-    """Validate a real hyperparameter in ``[low, high]`` (``(low, high]`` with ``low_open``); NaN/inf are rejected.
-
-    :param name: parameter name for the error message
-    :param value: the value
-    :param low: lower bound
-    :param high: upper bound
-    :param low_open: exclude ``low`` itself
-    :raises ValueError: naming the parameter
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value < low or value > high or (low_open and value == low):
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must lie in {bracket}{low}, {high}], got {value}")
-    return value
 
 
 class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -89,13 +52,13 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param env: environment or registered env id (e.g. ``cube-double-play-singletask-task2-v0``)
     :param dataset: the offline data: an ``OfflineDataset``, a dataset/env id or file path understood by
         :func:`sb3_cfp.datasets.load_dataset`, or None to use the env id. Loaded lazily (first phase that needs
-        it), never at construction.
+        it), never at construction
     :param dataset_kwargs: keyword arguments of the loader (e.g. ``{"dataset_dir": "~/.ogbench/data"}``)
     :param offline_steps: offline gradient steps (paper: 1M)
-    :param warmup_steps: CFP warm-up gradient steps on D with a fresh critic (paper: ``tab:cfp_warmup_steps``,
+    :param warmup_steps: CFP warm-up gradient steps on D with a fresh critic (the paper's warm-up steps table;
         default 10k); must be 0/None for O2O
     :param warmup_q_loss: CFP only; False reproduces the paper's ablation where the actor keeps its offline
-        objective (no Q-loss) during warm-up (``fig:ablation_qloss``)
+        objective (no Q-loss) during the warm-up (section "Should we allow the fresh critic to guide actor?")
     :param learning_rate: Adam learning rate of every network (paper: 3e-4)
     :param buffer_size: capacity of the online part of the replay buffer (offline data are kept beside it)
     :param learning_starts: online env steps before the first online update. Unlike SB3, actions always come
@@ -126,8 +89,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     paradigm: ClassVar[str] = "o2o"
     default_horizon: ClassVar[int] = 1
     default_flow_steps: ClassVar[int] = 10
-    uses_one_step: ClassVar[bool] = True
-    backpropagates_q: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -160,9 +121,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        self.env_id = env if isinstance(env, str) else None
-        if isinstance(env, str):
-            self._check_env_id(env)
+        self.env_id = check_env_id(env) if isinstance(env, str) else None
         super().__init__(
             policy,
             env,
@@ -187,59 +146,38 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box,),
         )
         if not callable(learning_rate):
-            check_real("learning_rate", learning_rate, 0.0, math.inf, low_open=True)
-        self.dataset_kwargs = dict(dataset_kwargs or {})
-        self.dataset: str | None = None
-        self.in_memory_dataset: str | None = None  # name of an in-memory dataset (not saved with the model)
-        self._dataset_obj: Any = None
-        self.set_dataset(dataset)
+            check_positive_real("learning_rate", learning_rate)
+        self.offline_data = DatasetRef.of(dataset, dataset_kwargs)
         self.offline_steps = check_count("offline_steps", offline_steps, 0)
         if self.paradigm == "cfp":
             self.warmup_steps = check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
+        elif warmup_steps not in (None, 0):
+            raise ValueError(
+                f"{type(self).__name__} is conventional O2O and has no warm-up phase; "
+                f"got warmup_steps={warmup_steps} (use the *_CFP variant)"
+            )
         else:
-            if warmup_steps not in (None, 0):
-                raise ValueError(
-                    f"{type(self).__name__} is conventional O2O and has no warm-up phase; "
-                    f"got warmup_steps={warmup_steps} (use the *_CFP variant)"
-                )
             self.warmup_steps = 0
         self.warmup_q_loss = bool(warmup_q_loss)
         self.horizon = check_count("horizon", self.default_horizon if horizon is None else horizon, 1)
         self.flow_steps = check_count("flow_steps", self.default_flow_steps if flow_steps is None else flow_steps, 1)
-        if q_agg not in ("mean", "min"):
-            raise ValueError(f"q_agg must be 'mean' or 'min', got {q_agg!r}")
-        self.q_agg = q_agg
-        if offline_ratio is not None:
-            check_real("offline_ratio", offline_ratio, 0.0, 1.0)
-        self.offline_ratio = offline_ratio
+        self.q_agg = check_q_agg(q_agg)
+        self.offline_ratio = check_offline_ratio(offline_ratio)
         self.phase_log_interval = check_count("phase_log_interval", phase_log_interval, 1)
-        self.policy_kwargs.update(
-            horizon=self.horizon, flow_steps=self.flow_steps, q_agg=q_agg, use_one_step=self.uses_one_step
-        )
-        self.replay_buffer_kwargs.update(horizon=self.horizon, gamma=self.gamma, offline_ratio=offline_ratio)
-        # Phase bookkeeping (saved with the model).
-        self.offline_updates = 0
-        self.warmup_updates = 0
-        self.offline_done = self.offline_steps == 0
-        self.critic_reset_done = False
-        self.warmup_done = self.paradigm != "cfp"
+        self.policy_kwargs.update(horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg)
+        self.replay_buffer_kwargs.update(horizon=self.horizon, gamma=self.gamma, offline_ratio=self.offline_ratio)
+        self.phase_state = PhaseState(first_phase(self.paradigm, self.offline_steps))
         self._rollout_queue: ActionQueue | None = None
         self._rollout_episode_start: np.ndarray | None = None
         if _init_setup_model:
             self._setup_model()
 
-    # ------------------------------------------------------------------ setup
-    @staticmethod
-    def _check_env_id(env_id: str) -> None:
-        import gymnasium as gym
-
-        import sb3_cfp.envs  # noqa: F401  (registers the project's ids)
-
-        if env_id not in gym.registry:
-            close = [k for k in gym.registry if env_id.split("-")[0] in k][:8]
-            raise ValueError(f"unknown env id {env_id!r}" + (f"; similar registered ids: {close}" if close else ""))
-
+    # ------------------------------------------------------------------ setup and saving
     def _setup_model(self) -> None:
+        # SB3's ``load(path, dataset=..., dataset_kwargs=...)`` sets these as plain attributes before this call.
+        dataset, dataset_kwargs = self.__dict__.pop("dataset", None), self.__dict__.pop("dataset_kwargs", None)
+        if dataset is not None or dataset_kwargs:
+            self.set_dataset(dataset if dataset is not None else self.offline_data, **(dataset_kwargs or {}))
         if self.replay_buffer_class is None or not issubclass(self.replay_buffer_class, ChunkReplayBuffer):
             raise TypeError("flow algorithms need a ChunkReplayBuffer (replay_buffer_class)")
         super()._setup_model()
@@ -252,81 +190,65 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "actor_bc_flow",
-            "actor_onestep",
-            "critic",
-            "critic_target",
-            "_dataset_obj",
-        ]
+        return [*super()._excluded_save_params(), "actor_bc_flow", "actor_onestep", "critic", "critic_target"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
 
-    # ------------------------------------------------------------------ phases
+    # ------------------------------------------------------------------ phase state
     @property
-    def phase(self) -> str:
+    def phase(self) -> Phase:
         """The phase the next training call runs: 'offline', 'warmup' (CFP only) or 'online'."""
-        if not self.offline_done:
-            return "offline"
-        if not self.warmup_done:
-            return "warmup"
-        return "online"
+        return self.phase_state.phase
 
+    @property
+    def offline_updates(self) -> int:
+        """Offline updates done so far."""
+        return self.phase_state.offline_updates
+
+    @property
+    def warmup_updates(self) -> int:
+        """CFP warm-up updates done so far."""
+        return self.phase_state.warmup_updates
+
+    @property
+    def critic_reset_done(self) -> bool:
+        """CFP: whether the warm-up's fresh critic has been created."""
+        return self.phase_state.critic_reset
+
+    def _advance_phase(self) -> None:
+        self.phase_state.advance(self.paradigm, self.offline_steps, self.warmup_steps)
+
+    # ------------------------------------------------------------------ offline data
     def set_dataset(self, dataset: Any, **dataset_kwargs: Any) -> None:
         """Set the offline data source (e.g. after ``load()`` of a model built from an in-memory dataset).
 
         :param dataset: an ``OfflineDataset`` or a name understood by :func:`sb3_cfp.datasets.load_dataset`
-        :param dataset_kwargs: loader arguments
+        :param dataset_kwargs: loader arguments (merged into the current ones)
         """
-        if dataset is None or isinstance(dataset, str):
-            self.dataset, self._dataset_obj, self.in_memory_dataset = dataset, None, None
-        else:
-            self.dataset, self._dataset_obj = None, dataset
-            self.in_memory_dataset = str(getattr(dataset, "name", type(dataset).__name__))
-        self.dataset_kwargs.update(dataset_kwargs)
+        kwargs = {**self.offline_data.kwargs, **dataset_kwargs} if hasattr(self, "offline_data") else dataset_kwargs
+        self.offline_data = DatasetRef.of(dataset, kwargs)
 
-    def _resolve_dataset(self) -> Any:
-        if self.dataset is not None and not isinstance(self.dataset, str):  # e.g. ``load(path, dataset=obj)``
-            self.set_dataset(self.dataset)
-        if self._dataset_obj is not None:
-            return self._dataset_obj
-        if self.dataset is None and self.in_memory_dataset is not None:
-            raise ValueError(
-                f"{type(self).__name__} needs offline data: it was built from the in-memory dataset "
-                f"{self.in_memory_dataset!r}, which is not saved with the model; pass dataset=... to load() "
-                "or call model.set_dataset(...)"
-            )
-        name = self.dataset or self.env_id
-        if name is None:
-            spec = self.env.get_attr("spec")[0] if self.env is not None else None
-            name = getattr(spec, "id", None)
-        if name is None:
-            raise ValueError(
-                f"{type(self).__name__} needs offline data: pass dataset=<OfflineDataset or dataset id> "
-                "(or build the model from a registered env id that has a dataset)"
-            )
-        from sb3_cfp.datasets import load_dataset  # the one edge from common/ to the data layer
-
-        return load_dataset(name, **self.dataset_kwargs)
+    def _default_dataset_name(self) -> str | None:
+        if self.env_id is not None:
+            return self.env_id
+        spec = self.env.get_attr("spec")[0] if self.env is not None else None
+        return getattr(spec, "id", None)
 
     def ensure_offline_data(self) -> None:
         """Load the offline dataset into the replay buffer if it is not there yet (validated against the env)."""
         if self.replay_buffer.offline_size > 0:
             return
-        from sb3_cfp.datasets.core import check_spaces
-
-        dataset = self._resolve_dataset()
+        dataset = self.offline_data.resolve(self._default_dataset_name(), owner=type(self).__name__)
         check_spaces(dataset, self.observation_space, self.action_space)
         self.replay_buffer.prefill(dataset)
         if self.verbose >= 1:
-            print(f"Loaded {len(dataset)} offline transitions from {getattr(dataset, 'name', 'dataset')}")
+            print(f"Loaded {len(dataset)} offline transitions from {dataset.name}")
 
-    def _ensure_logger(self, tb_log_name: str | None = None) -> None:
+    # ------------------------------------------------------------------ phases
+    def _ensure_logger(self) -> None:
         if getattr(self, "_logger", None) is None:
-            name = tb_log_name or type(self).__name__
-            self.set_logger(configure_logger(self.verbose, self.tensorboard_log, name, reset_num_timesteps=True))
+            self.set_logger(configure_logger(self.verbose, self.tensorboard_log, type(self).__name__, True))
 
     def pretrain(
         self: SelfFlowAlgorithm, steps: int | None = None, progress_bar: bool | None = None
@@ -336,16 +258,10 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param steps: number of updates to run now (default: what remains of ``offline_steps``)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
         """
-        if self.phase != "offline":
+        if self.phase is not Phase.OFFLINE:
             raise RuntimeError(f"the offline phase is over (current phase: {self.phase})")
         remaining = self.offline_steps - self.offline_updates
-        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
-        self.ensure_offline_data()
-        self._ensure_logger()
-        critic = self.paradigm == "o2o"
-        self._run_updates("offline", steps, critic=critic, q_loss=critic, source="offline", progress_bar=progress_bar)
-        if self.offline_updates >= self.offline_steps:
-            self.offline_done = True
+        self._run_phase(remaining if steps is None else min(check_count("steps", steps, 1), remaining), progress_bar)
         return self
 
     def pretrain_bc(
@@ -372,8 +288,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     ) -> SelfFlowAlgorithm:
         """CFP warm-up: a fresh critic (and target, and critic optimiser), then actor + critic updates on D only.
 
-        The actor's weights and optimiser state carry over from the offline phase. Resuming a saved model in the
-        middle of the warm-up continues it without a second reset.
+        The actor's weights and optimiser state carry over from the offline phase. Called during the offline phase,
+        it ends that phase early. Resuming a saved model in the middle of the warm-up continues it without a second
+        reset.
 
         :param warmup_steps: total warm-up updates (default: ``self.warmup_steps``); 0 is allowed
         :param q_loss: include the actor's Q-loss during warm-up (default: ``self.warmup_q_loss``)
@@ -382,46 +299,20 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         """
         if self.paradigm != "cfp":
             raise RuntimeError(f"{type(self).__name__} is conventional O2O: it keeps its offline critic")
-        if self.phase == "online":
+        if self.phase is Phase.ONLINE:
             raise RuntimeError("the warm-up is over; the model is in the online phase")
         if warmup_steps is not None:
             self.warmup_steps = check_count("warmup_steps", warmup_steps, 0)
         if q_loss is not None:
             self.warmup_q_loss = bool(q_loss)
-        self.offline_done = True
-        self.ensure_offline_data()
-        self._ensure_logger()
-        if not self.critic_reset_done:
+        self.phase_state.skip_offline()
+        if not self.phase_state.critic_reset:
             self.policy.reset_critic()
             self._create_aliases()
-            self.critic_reset_done = True
+            self.phase_state.critic_reset = True
         remaining = max(self.warmup_steps - self.warmup_updates, 0)
-        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
-        self._run_updates(
-            "warmup", steps, critic=True, q_loss=self.warmup_q_loss, source="offline", progress_bar=progress_bar
-        )
-        if self.warmup_updates >= self.warmup_steps:
-            self.warmup_done = True
+        self._run_phase(remaining if steps is None else min(check_count("steps", steps, 1), remaining), progress_bar)
         return self
-
-    def _phase_callbacks(self, callback: MaybeCallback, progress_bar: bool) -> CallbackList:
-        from sb3_cfp.common.callbacks import OfflinePhase, ResetCriticAndWarmup
-
-        user: list[BaseCallback] = []
-        if isinstance(callback, CallbackList):
-            user = list(callback.callbacks)
-        elif isinstance(callback, list):
-            user = list(callback)
-        elif isinstance(callback, BaseCallback):
-            user = [callback]
-        elif callback is not None:
-            raise TypeError(f"callback must be a BaseCallback or a list of them, got {type(callback).__name__}")
-        offline = next((c for c in user if isinstance(c, OfflinePhase)), None) or OfflinePhase(progress_bar)
-        phases: list[BaseCallback] = [offline]
-        if self.paradigm == "cfp":
-            warmup = next((c for c in user if isinstance(c, ResetCriticAndWarmup)), None)
-            phases.append(warmup or ResetCriticAndWarmup(progress_bar=progress_bar))
-        return CallbackList(phases + [c for c in user if c not in phases])
 
     def learn(
         self: SelfFlowAlgorithm,
@@ -442,8 +333,10 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param reset_num_timesteps: SB3 semantics
         :param progress_bar: progress bars for every phase
         """
+        from sb3_cfp.common.callbacks import with_phase_callbacks
+
         check_count("total_timesteps", total_timesteps, 1)
-        callbacks = self._phase_callbacks(callback, progress_bar)
+        callbacks = with_phase_callbacks(callback, self.paradigm, progress_bar)
         self.ensure_offline_data()
         return super().learn(
             total_timesteps,
@@ -495,17 +388,18 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._rollout_episode_start = np.asarray(dones, dtype=bool).copy()
 
-    # ------------------------------------------------------------------ updates
+    # ------------------------------------------------------------------ the objective
     def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """The algorithm's actor objective on a batch. :param q_loss: include the Q-loss term."""
         raise NotImplementedError
 
     def _critic_loss(self, batch: ChunkSamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """h-step TD loss (``eq:fql_critic_loss``, ``eq:qcfql_critic_loss``, ``eq:qc_critic_loss``).
+        """The h-step TD loss of every algorithm (the FQL, QC and QCFQL critic losses of the paper's Implementation).
 
         ``y = sum_{i<h} gamma^i r_{t+i} + gamma^h * mask * agg_E Q_target(s_{t+h}, a')`` with
-        ``a' = policy.sample_chunks(s_{t+h})`` (no gradient); samples whose chunk crosses an episode end before
-        its last step get weight 0 (the mean still divides by E * B, as the references).
+        ``a' = policy.sample_chunks(s_{t+h})`` (no gradient; for QC the best of N chosen by the online critic);
+        samples whose chunk crosses an episode end before its last step get weight 0 (the mean still divides by
+        E * B, as the references).
         """
         with th.no_grad():
             next_actions = self.policy.sample_chunks(batch.next_observations)
@@ -515,11 +409,32 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         loss = ((q - target.unsqueeze(0)).pow(2) * batch.valid[:, -1]).mean()
         return loss, {"critic_loss": loss.detach(), "q_mean": q.detach().mean(), "target_mean": target.mean()}
 
+    def _q_term(
+        self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The actor's Q-loss ``-E Q_phi(s, a)`` with ``a`` from the actor (ensemble mean, critic parameters detached:
+        the gradient reaches the actor through ``a`` only).
+
+        :param obs: (B, obs_dim)
+        :param actions: (B, h * A) actions of the actor, with gradient
+        :param normalize: divide by ``stopgrad(mean |Q|)`` (FQL's ``normalize_q_loss`` option)
+        """
+        q = self.policy.critic(obs, actions, detach_params=True).mean(dim=0)
+        loss = -q.mean()
+        if normalize:
+            loss = loss / q.abs().mean().detach().clamp_min(1e-6)
+        return loss, {"q_loss": loss.detach(), "q_pi": q.detach().mean()}
+
+    # ------------------------------------------------------------------ the update loop
     def _gradient_step(self, batch: ChunkSamples, critic: bool, q_loss: bool) -> dict[str, th.Tensor]:
         """One update from the same pre-update parameters: both losses first, then both optimiser steps.
 
         The target critic is moved toward the *pre-update* critic (the references' order,
         ``seohongpark/fql@agents/fql.py``).
+
+        :param batch: the minibatch
+        :param critic: train the critic (TD loss, target update)
+        :param q_loss: include the actor's Q-loss (needs ``critic``)
         """
         info: dict[str, th.Tensor] = {}
         total = th.zeros((), device=self.device)
@@ -542,59 +457,65 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         policy.actor_optimizer.step()
         return info
 
+    def _update(self, steps: int, batch_size: int) -> dict[str, list[th.Tensor]]:
+        """``steps`` updates with the losses of the current phase: the one loop of offline, warm-up and online.
+
+        :param steps: number of updates
+        :param batch_size: minibatch size
+        :return: the per-update loss terms, keyed by name
+        """
+        losses = phase_losses(self.paradigm, self.phase, self.warmup_q_loss)
+        self.policy.set_training_mode(True)
+        infos: dict[str, list[th.Tensor]] = defaultdict(list)
+        for _ in range(steps):
+            batch = self.replay_buffer.sample(batch_size, source=losses.source)
+            for key, value in self._gradient_step(batch, losses.critic, losses.q_loss).items():
+                infos[key].append(value)
+        self._n_updates += steps
+        self.phase_state.count(steps)
+        return infos
+
     def _record(self, prefix: str, infos: dict[str, list[th.Tensor]]) -> None:
         for key, values in infos.items():
             self.logger.record(f"{prefix}/{key}", th.stack(values).mean().item())
 
-    def _run_updates(
-        self, phase: str, steps: int, critic: bool, q_loss: bool, source: str, progress_bar: bool | None
-    ) -> None:
-        """Run ``steps`` offline or warm-up updates with periodic logging and an optional progress bar."""
-        if steps <= 0:
-            return
-        show = self.verbose >= 1 if progress_bar is None else progress_bar
+    def _run_phase(self, steps: int, progress_bar: bool | None) -> None:
+        """Run ``steps`` offline or warm-up updates in slices of ``phase_log_interval``, logging after each slice.
+
+        :param steps: updates to run now (0: only move to the next phase if this one is complete)
+        :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
+        """
+        phase = self.phase
+        if steps > 0:
+            self.ensure_offline_data()
+            self._ensure_logger()
         bar = None
-        if show:
+        if steps > 0 and (self.verbose >= 1 if progress_bar is None else progress_bar):
             from tqdm.auto import tqdm
 
             bar = tqdm(total=steps, desc=f"{type(self).__name__} {phase}", unit="upd", dynamic_ncols=True)
-        self.policy.set_training_mode(True)
-        infos: dict[str, list[th.Tensor]] = defaultdict(list)
-        start = time.time()
-        for i in range(steps):
-            batch = self.replay_buffer.sample(self.batch_size, source=source)
-            for key, value in self._gradient_step(batch, critic=critic, q_loss=q_loss).items():
-                infos[key].append(value)
-            self._n_updates += 1
-            if phase == "offline":
-                self.offline_updates += 1
-            else:
-                self.warmup_updates += 1
+        start, done = time.time(), 0
+        while done < steps:
+            counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
+            size = min(steps - done, self.phase_log_interval - counter % self.phase_log_interval)
+            self._record(str(phase), self._update(size, self.batch_size))
+            done += size
             if bar is not None:
-                bar.update(1)
-            if (i + 1) % self.phase_log_interval == 0 or i + 1 == steps:
-                self._record(phase, infos)
-                infos.clear()
-                done = self.offline_updates if phase == "offline" else self.warmup_updates
-                self.logger.record(f"{phase}/updates", done)
-                self.logger.record(f"{phase}/updates_per_second", (i + 1) / max(time.time() - start, 1e-9))
-                self.logger.record("time/phase", phase)
-                self.logger.dump(step=self._n_updates)
+                bar.update(size)
+            counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
+            self.logger.record(f"{phase}/updates", counter)
+            self.logger.record(f"{phase}/updates_per_second", done / max(time.time() - start, 1e-9))
+            self.logger.record("time/phase", str(phase))
+            self.logger.dump(step=self._n_updates)
         if bar is not None:
             bar.close()
+        self._advance_phase()
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         """Online updates (called by SB3's ``learn`` loop): actor + critic on the full replay buffer."""
-        if self.phase != "online":
+        if self.phase is not Phase.ONLINE:
             raise RuntimeError(f"online training called during the {self.phase} phase")
-        self.policy.set_training_mode(True)
         self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])
-        infos: dict[str, list[th.Tensor]] = defaultdict(list)
-        for _ in range(gradient_steps):
-            batch = self.replay_buffer.sample(batch_size, source="all")
-            for key, value in self._gradient_step(batch, critic=True, q_loss=True).items():
-                infos[key].append(value)
-        self._n_updates += gradient_steps
-        self._record("train", infos)
+        self._record("train", self._update(gradient_steps, batch_size))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("time/phase", "online")

@@ -30,6 +30,8 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_cfp.common.validation import check_count, check_offline_ratio, check_real
+
 
 class ChunkSamples(NamedTuple):
     """A batch of action chunks.
@@ -104,10 +106,6 @@ class ChunkReplayBuffer(ReplayBuffer):
             raise ValueError("ChunkReplayBuffer does not support optimize_memory_usage=True")
         if not isinstance(observation_space, spaces.Box) or not isinstance(action_space, spaces.Box):
             raise TypeError("ChunkReplayBuffer needs Box observation and action spaces (flatten Dict observations)")
-        if int(horizon) < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon}")
-        if offline_ratio is not None and not 0.0 <= offline_ratio <= 1.0:
-            raise ValueError(f"offline_ratio must lie in [0, 1], got {offline_ratio}")
         super().__init__(
             buffer_size,
             observation_space,
@@ -117,9 +115,9 @@ class ChunkReplayBuffer(ReplayBuffer):
             optimize_memory_usage=False,
             handle_timeout_termination=handle_timeout_termination,
         )
-        self.horizon = int(horizon)
-        self.gamma = float(gamma)
-        self.offline_ratio = offline_ratio
+        self.horizon = check_count("horizon", horizon, 1)
+        self.gamma = check_real("gamma", gamma, 0.0, 1.0)
+        self.offline_ratio = check_offline_ratio(offline_ratio)
         obs_dim, act_dim = int(np.prod(self.obs_shape)), self.action_dim
         self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
         self.offline_next_observations = np.zeros((0, obs_dim), dtype=np.float32)

@@ -7,7 +7,8 @@ interrupted by a checkpoint resumes where it stopped.
 
 from __future__ import annotations
 
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.type_aliases import MaybeCallback
 
 
 class OfflinePhase(BaseCallback):
@@ -38,7 +39,7 @@ class ResetCriticAndWarmup(BaseCallback):
 
     :param warmup_steps: warm-up updates (default: the model's ``warmup_steps``); 0 goes straight online
     :param q_loss: keep the actor's Q-loss during warm-up (default: the model's ``warmup_q_loss``); False is the
-        paper's ablation ``fig:ablation_qloss``
+        paper's ablation "Should we allow the fresh critic to guide actor?"
     :param progress_bar: show a progress bar (default: when the model's ``verbose >= 1``)
     :param verbose: callback verbosity
     """
@@ -75,3 +76,31 @@ def reset_critic_and_warmup(
     :param progress_bar: show a progress bar
     """
     return ResetCriticAndWarmup(warmup_steps=warmup_steps, q_loss=q_loss, progress_bar=progress_bar)
+
+
+def with_phase_callbacks(callback: MaybeCallback, paradigm: str, progress_bar: bool | None = None) -> CallbackList:
+    """The callbacks of ``learn()``: the phase runners first, then the user's callbacks.
+
+    An :class:`OfflinePhase` or :class:`ResetCriticAndWarmup` among ``callback`` replaces the default one (and keeps
+    its settings); CFP gets a :class:`ResetCriticAndWarmup`, O2O none.
+
+    :param callback: the user's callback(s), as ``learn()`` takes them
+    :param paradigm: 'o2o' or 'cfp'
+    :param progress_bar: progress bars of the default phase runners
+    :raises TypeError: for anything that is not a callback or a list of callbacks
+    """
+    user: list[BaseCallback] = []
+    if isinstance(callback, CallbackList):
+        user = list(callback.callbacks)
+    elif isinstance(callback, list):
+        user = list(callback)
+    elif isinstance(callback, BaseCallback):
+        user = [callback]
+    elif callback is not None:
+        raise TypeError(f"callback must be a BaseCallback or a list of them, got {type(callback).__name__}")
+    offline = next((c for c in user if isinstance(c, OfflinePhase)), None) or OfflinePhase(progress_bar)
+    phases: list[BaseCallback] = [offline]
+    if paradigm == "cfp":
+        warmup = next((c for c in user if isinstance(c, ResetCriticAndWarmup)), None)
+        phases.append(warmup or ResetCriticAndWarmup(progress_bar=progress_bar))
+    return CallbackList(phases + [c for c in user if c not in phases])

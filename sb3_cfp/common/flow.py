@@ -13,6 +13,7 @@ import torch as th
 from torch import nn
 
 from sb3_cfp.common.networks import build_mlp
+from sb3_cfp.common.validation import check_count
 
 
 class VelocityField(nn.Module):
@@ -60,8 +61,7 @@ def euler_times(num_steps: int) -> list[float]:
 
     :param num_steps: K
     """
-    if num_steps <= 0:
-        raise ValueError(f"flow_steps must be positive, got {num_steps}")
+    num_steps = check_count("flow_steps", num_steps, 1)
     return [i / num_steps for i in range(num_steps)]
 
 
@@ -71,8 +71,8 @@ def euler_integrate(
     """``mu_theta(s, z)``: integrate ``dx/dt = v(s, x, t)`` from ``x_0 = z`` with K Euler steps.
 
     No clipping between steps; the result is clipped to [-1, 1] at the end when ``clip``. Gradients flow through
-    every step unless the caller runs this under ``torch.no_grad()`` (QCFQL-nstep backpropagates through it,
-    ``eq:qcfql_nstep_actor_loss``; distillation targets and samples do not).
+    every step unless the caller runs this under ``torch.no_grad()`` (QCFQL-nstep backpropagates through it, the
+    QCFQL-nstep actor loss; distillation targets and samples do not).
 
     :param velocity_field: ``v(obs, x, t)``
     :param obs: (..., obs_dim)

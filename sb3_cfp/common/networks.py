@@ -14,6 +14,8 @@ from collections.abc import Sequence
 import torch as th
 from torch import nn
 
+from sb3_cfp.common.validation import check_q_agg
+
 LAYER_NORM_EPS = 1e-6
 
 
@@ -207,11 +209,7 @@ def aggregate_q(q: th.Tensor, how: str) -> th.Tensor:
     :param q: (E, ...) values
     :param how: 'mean' or 'min'
     """
-    if how == "mean":
-        return q.mean(dim=0)
-    if how == "min":
-        return q.min(dim=0).values
-    raise ValueError(f"q_agg must be 'mean' or 'min', got {how!r}")
+    return q.mean(dim=0) if check_q_agg(how) == "mean" else q.min(dim=0).values
 
 
 @th.no_grad()

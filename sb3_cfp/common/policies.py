@@ -1,13 +1,14 @@
 """The policy shared by all flow algorithms: it owns every network and optimiser, and executes chunks.
 
-Each algorithm's ``policies.py`` subclasses :class:`FlowPolicy` to say whether it owns a one-step policy and how
-it turns an observation into an action chunk (:meth:`FlowPolicy.sample_chunks`); that same method provides the
-TD-target action ``a' ~ pi(.|s_{t+h})`` in every algorithm.
+Each algorithm's ``policies.py`` subclasses :class:`FlowPolicy` to say whether it owns a one-step policy
+(:attr:`FlowPolicy.has_one_step`) and how it turns an observation into an action chunk
+(:meth:`FlowPolicy.sample_chunks`); that same method provides the TD-target action ``a' ~ pi(.|s_{t+h})`` in every
+algorithm.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -18,6 +19,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.flow import OneStepPolicy, VelocityField
 from sb3_cfp.common.networks import CriticEnsemble
+from sb3_cfp.common.validation import check_count, check_q_agg
 
 DEFAULT_ARCH = [512, 512, 512, 512]
 
@@ -33,7 +35,6 @@ class FlowPolicy(BasePolicy):
     :param n_critics: critic ensemble size E
     :param horizon: action chunk length h (the networks see ``D = h * A`` action dims)
     :param flow_steps: Euler steps K of the BC flow
-    :param use_one_step: own a one-step policy ``mu_omega`` (FQL, QCFQL)
     :param q_agg: how target values (and best-of-N scores) aggregate the ensemble: 'mean' or 'min'
     :param actor_layer_norm: LayerNorm in actor hidden layers (reference: off)
     :param critic_layer_norm: LayerNorm in critic hidden layers (reference: on)
@@ -42,6 +43,9 @@ class FlowPolicy(BasePolicy):
     :param optimizer_class: optimiser class (Adam)
     :param optimizer_kwargs: extra optimiser arguments
     """
+
+    has_one_step: ClassVar[bool] = False
+    """Whether the policy owns a one-step policy ``mu_omega`` (FQL, QCFQL) besides the BC flow."""
 
     def __init__(
         self,
@@ -53,7 +57,6 @@ class FlowPolicy(BasePolicy):
         n_critics: int = 2,
         horizon: int = 1,
         flow_steps: int = 10,
-        use_one_step: bool = True,
         q_agg: str = "mean",
         actor_layer_norm: bool = False,
         critic_layer_norm: bool = True,
@@ -72,18 +75,12 @@ class FlowPolicy(BasePolicy):
             raise TypeError(f"flow policies need a flat Box observation space, got {observation_space}")
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise TypeError(f"flow policies need a flat Box action space, got {action_space}")
-        if q_agg not in ("mean", "min"):
-            raise ValueError(f"q_agg must be 'mean' or 'min', got {q_agg!r}")
-        for name, value in (("horizon", horizon), ("flow_steps", flow_steps), ("n_critics", n_critics)):
-            if int(value) < 1:
-                raise ValueError(f"{name} must be >= 1, got {value}")
         self.net_arch = list(DEFAULT_ARCH if net_arch is None else net_arch)
         self.critic_arch = list(self.net_arch if critic_arch is None else critic_arch)
-        self.n_critics = int(n_critics)
-        self.horizon = int(horizon)
-        self.flow_steps = int(flow_steps)
-        self.use_one_step = bool(use_one_step)
-        self.q_agg = q_agg
+        self.n_critics = check_count("n_critics", n_critics, 1)
+        self.horizon = check_count("horizon", horizon, 1)
+        self.flow_steps = check_count("flow_steps", flow_steps, 1)
+        self.q_agg = check_q_agg(q_agg)
         self.actor_layer_norm = actor_layer_norm
         self.critic_layer_norm = critic_layer_norm
         self.deterministic_noise = deterministic_noise
@@ -96,7 +93,7 @@ class FlowPolicy(BasePolicy):
         self.actor_bc_flow = VelocityField(self.obs_dim, self.chunk_dim, self.net_arch, self.actor_layer_norm)
         self.actor_onestep = (
             OneStepPolicy(self.obs_dim, self.chunk_dim, self.net_arch, self.actor_layer_norm)
-            if self.use_one_step
+            if self.has_one_step
             else None
         )
         self.critic = self._make_critic()
@@ -138,7 +135,6 @@ class FlowPolicy(BasePolicy):
             n_critics=self.n_critics,
             horizon=self.horizon,
             flow_steps=self.flow_steps,
-            use_one_step=self.use_one_step,
             q_agg=self.q_agg,
             actor_layer_norm=self.actor_layer_norm,
             critic_layer_norm=self.critic_layer_norm,

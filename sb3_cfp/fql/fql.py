@@ -1,6 +1,7 @@
 """Flow Q-Learning (FQL, arXiv:2502.02538) in the conventional O2O paradigm, and FQL_CFP.
 
-Actor objective (``eq:fql_actor_loss`` plus the BC flow loss of the Preliminaries)::
+Actor objective (the FQL actor loss of the paper's Implementation appendix, with the BC flow loss of its
+Preliminaries)::
 
     L = L_Flow(theta) + alpha * E ||mu_omega(s, z) - mu_theta(s, z)||^2 - E Q_phi(s, clip(mu_omega(s, z)))
 
@@ -8,12 +9,13 @@ Actor objective (``eq:fql_actor_loss`` plus the BC flow loss of the Preliminarie
   distillation target is a constant.
 - The Q term uses the ensemble *mean* with the critic's parameters detached: its gradient reaches omega through
   the action only, never phi.
-- ``alpha`` weighs the distillation term (the "BC coefficient"; paper ``tab:task_specific_hyperparameters``).
+- ``alpha`` weighs the distillation term (the "BC coefficient" of the paper's task-specific hyperparameters table).
 
-Critic: the shared TD loss (``eq:fql_critic_loss``) with ``a' = clip(mu_omega(s', z'))``.
+Critic (the FQL critic loss): the shared h-step TD loss with ``a' = clip(mu_omega(s', z'))``
+(:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm._critic_loss`).
 
-CFP (``FQL_CFP``): offline, ``L_Flow(theta) + alpha * distillation`` with no critic at all (``eq:actor_loss_bc``);
-warm-up (fresh critic, offline data only) and online use the full objective above.
+CFP (``FQL_CFP``): offline, ``L_Flow(theta) + alpha * distillation`` with no critic at all (the BC actor loss of
+section "Critic-Free Pretraining"); the warm-up (fresh critic, offline data only) and online use the full objective.
 """
 
 from __future__ import annotations
@@ -22,10 +24,11 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_real
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.validation import check_non_negative_real
 from sb3_cfp.fql.policies import FQLPolicy
 
 
@@ -51,7 +54,7 @@ class FQL(FlowOffPolicyAlgorithm):
         normalize_q_loss: bool = False,
         **kwargs: Any,
     ) -> None:
-        self.alpha = check_real("alpha", self.default_alpha if alpha is None else alpha, 0.0, float("inf"))
+        self.alpha = check_non_negative_real("alpha", self.default_alpha if alpha is None else alpha)
         self.normalize_q_loss = bool(normalize_q_loss)
         super().__init__(policy, env, **kwargs)
 
@@ -67,13 +70,9 @@ class FQL(FlowOffPolicyAlgorithm):
         loss = bc_flow_loss + self.alpha * distill_loss
         info = {"bc_flow_loss": bc_flow_loss.detach(), "distill_loss": distill_loss.detach()}
         if q_loss:
-            q = policy.critic(obs, onestep.clamp(-1.0, 1.0), detach_params=True).mean(dim=0)
-            q_term = -q.mean()
-            if self.normalize_q_loss:
-                q_term = q_term / q.abs().mean().detach().clamp_min(1e-6)
+            q_term, q_info = self._q_term(obs, onestep.clamp(-1.0, 1.0), normalize=self.normalize_q_loss)
             loss = loss + q_term
-            info["q_loss"] = q_term.detach()
-            info["q_pi"] = q.detach().mean()
+            info.update(q_info)
         return loss, info
 
 

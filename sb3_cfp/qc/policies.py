@@ -1,4 +1,4 @@
-"""QC policy: BC flow + critic ensemble, no one-step network; acts by best-of-N (``eq:qc_candidates``)."""
+"""QC policy: BC flow + critic ensemble, no one-step network; acts by best-of-N (the QC candidates and selection)."""
 
 from __future__ import annotations
 
@@ -9,23 +9,21 @@ import torch as th
 from sb3_cfp.common.flow import euler_integrate
 from sb3_cfp.common.networks import aggregate_q
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.validation import check_count
 
 
 class QCPolicy(FlowPolicy):
     """Best-of-N action chunks: N clipped K-step flow samples, scored by the **online** critic, argmax kept.
 
     All ``B * N`` candidates go through the flow and the critic in one batched pass. The same call gives the
-    TD-target action ``a^{i*}_{t+h}`` (``eq:qc_critic_loss``), which the target critic then evaluates.
+    TD-target action ``a^{i*}_{t+h}`` (the QC critic loss), which the target critic then evaluates.
 
     :param num_samples: N (paper: 32; 64 on puzzle-4x4; 16 on robomimic)
     :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy`
     """
 
     def __init__(self, *args: Any, num_samples: int = 32, **kwargs: Any) -> None:
-        if int(num_samples) < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
-        self.num_samples = int(num_samples)
-        kwargs["use_one_step"] = False
+        self.num_samples = check_count("num_samples", num_samples, 1)
         super().__init__(*args, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -34,7 +32,7 @@ class QCPolicy(FlowPolicy):
         return data
 
     def best_of_n(self, obs: th.Tensor, noise: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """Select among candidates ``mu_theta(s, z^i)`` (``eq:qc_selection``).
+        """Select among candidates ``mu_theta(s, z^i)`` (the QC selection rule).
 
         :param obs: (B, obs_dim)
         :param noise: (B, N, D)

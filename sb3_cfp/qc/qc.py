@@ -2,9 +2,10 @@
 
 - Actor: only the BC flow loss ``L_Flow(theta)`` on chunks, per-step ``valid`` mask. **No** Q-gradient reaches
   the actor ("only QC does not apply backpropagation").
-- Policy: best-of-N over flow samples scored by the online critic (``eq:qc_candidates``, ``eq:qc_selection``).
-- Critic: ``eq:qc_critic_loss``, the h-step TD target with ``a^{i*}_{t+h}`` chosen by the online critic and valued
-  by the target critic.
+- Policy: best-of-N over flow samples scored by the online critic (the QC candidates and selection rule of the paper's
+  Implementation appendix).
+- Critic: the QC critic loss, the h-step TD target with ``a^{i*}_{t+h}`` chosen by the online critic and valued by
+  the target critic.
 
 CFP (``QC_CFP``): offline, ``L_Flow`` only ("QC naturally shares the same training approach as CFP"); the O2O
 offline phase additionally trains the critic with best-of-N targets, which CFP drops. Warm-up/online as O2O.
@@ -16,10 +17,11 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_count
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.validation import check_count
 from sb3_cfp.qc.policies import QCPolicy
 
 
@@ -28,14 +30,12 @@ class QC(FlowOffPolicyAlgorithm):
 
     :param policy: 'MlpPolicy' or a :class:`~sb3_cfp.qc.policies.QCPolicy` subclass
     :param env: environment or env id
-    :param num_samples: best-of-N candidates N (paper ``tab:task_specific_hyperparameters``)
+    :param num_samples: best-of-N candidates N (the paper's task-specific hyperparameters table)
     :param kwargs: see :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm` (default ``horizon=5``)
     """
 
     policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": QCPolicy}
     default_horizon: ClassVar[int] = 5
-    uses_one_step: ClassVar[bool] = False
-    backpropagates_q: ClassVar[bool] = False
 
     def __init__(self, policy: str | type[FlowPolicy], env: Any, num_samples: int = 32, **kwargs: Any) -> None:
         self.num_samples = check_count("num_samples", num_samples, 1)

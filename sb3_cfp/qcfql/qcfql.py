@@ -1,12 +1,12 @@
 """QCFQL: FQL on action chunks (QC-FQL of arXiv:2507.07969), O2O and CFP.
 
-The objectives are FQL's on chunks ``a_t = (a_t, ..., a_{t+h-1})``, ``z ~ N(0, I_{hd})`` (``eq:qcfql_actor_loss``),
-with the h-step TD target ``sum_{j<h} gamma^j r_{t+j} + gamma^h Q_target(s_{t+h}, a_{t+h})``
-(``eq:qcfql_critic_loss``); the BC flow loss is masked per chunk step, samples whose chunk crosses an episode end
+The objectives are FQL's on chunks ``a_t = (a_t, ..., a_{t+h-1})``, ``z ~ N(0, I_{hd})`` (the QCFQL actor loss),
+with the h-step TD target ``sum_{j<h} gamma^j r_{t+j} + gamma^h Q_target(s_{t+h}, a_{t+h})`` (the QCFQL critic
+loss); the BC flow loss is masked per chunk step, samples whose chunk crosses an episode end
 are dropped from the critic loss. Everything lives in :class:`~sb3_cfp.fql.fql.FQL` and the shared base; this
 class only changes the defaults (``horizon=5``, ``alpha=100`` as the QC reference).
 
-CFP (``QCFQL_CFP``): offline ``eq:qcfqlcfp_actor_loss`` (chunk distillation, plus the BC flow that it distils),
+CFP (``QCFQL_CFP``): offline the chunk distillation of the QCFQL-CFP actor loss, plus the BC flow that it distils,
 no critic; warm-up and online as O2O.
 """
 

@@ -11,12 +11,8 @@ from sb3_cfp.common.policies import FlowPolicy
 class QCFQLNStepPolicy(FlowPolicy):
     """The policy is the flow itself: ``mu_theta(s, z) = clip(Euler_T(v_theta; s, z))`` with T = 4 (paper).
 
-    :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy` (``use_one_step`` is forced off)
+    :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy`
     """
-
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
-        kwargs["use_one_step"] = False
-        super().__init__(*args, **kwargs)
 
     def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         noise = self.sample_noise((obs.shape[0],), deterministic)

@@ -1,6 +1,6 @@
 """QCFQL-nstep: QCFQL without the one-step policy; the Q-gradient is backpropagated through a 4-step flow.
 
-Actor objective (``eq:qcfql_nstep_actor_loss``)::
+Actor objective (the QCFQL-nstep actor loss of the paper's Implementation appendix)::
 
     L(theta) = alpha * BC(theta) - E_{z} Q_phi(s_t, mu_theta(s_t, z)),   mu_theta = clip(Euler_4(v_theta; s_t, z))
 
@@ -11,13 +11,13 @@ The Q term is differentiated through all T Euler steps into theta (critic parame
 ``z`` independent of the dataset chunk ``a_t``. Read literally this regresses every noise sample onto the data, so
 its minimiser maps all z to the conditional mean and the multimodal behaviour distribution collapses; the paper
 also calls QCFQL-nstep "a similar implementation of QCFQL", whose behaviour term is the flow-matching BC flow, and
-Alg. ``alg:our_cfp`` names the offline loss "BC flow loss". We therefore default to ``bc_loss="flow_matching"``:
+its CFP algorithm box names the offline loss "BC flow loss". We therefore default to ``bc_loss="flow_matching"``:
 ``BC(theta) = L_Flow(theta)`` (continuous ``t ~ U[0,1)``, target ``x_1 - x_0``, per-step ``valid`` mask). The
 literal reading is available as ``bc_loss="action_mse"``: ``mean ||mu_theta(s_t, z) - a_t||^2`` with gradient
 through the unrolled flow and the per-step ``valid`` mask.
 
 CFP (``QCFQLNStep_CFP``): offline only ``alpha * BC(theta)``, no critic (alpha merely rescales it); warm-up and
-online as O2O with ``eq:qcfqlnstepcfp_critic_loss``.
+online as O2O with the same chunked TD loss.
 """
 
 from __future__ import annotations
@@ -26,10 +26,11 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, check_real
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm
 from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.validation import check_choice, check_non_negative_real
 from sb3_cfp.qcfql_nstep.policies import QCFQLNStepPolicy
 
 BC_LOSSES = ("flow_matching", "action_mse")
@@ -48,7 +49,6 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
     policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": QCFQLNStepPolicy}
     default_horizon: ClassVar[int] = 5
     default_flow_steps: ClassVar[int] = 4
-    uses_one_step: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -58,10 +58,8 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         bc_loss: str = "flow_matching",
         **kwargs: Any,
     ) -> None:
-        self.alpha = check_real("alpha", alpha, 0.0, float("inf"))
-        if bc_loss not in BC_LOSSES:
-            raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
-        self.bc_loss = bc_loss
+        self.alpha = check_non_negative_real("alpha", alpha)
+        self.bc_loss = check_choice("bc_loss", bc_loss, BC_LOSSES)
         super().__init__(policy, env, **kwargs)
 
     def _bc_term(self, batch: ChunkSamples) -> th.Tensor:
@@ -81,12 +79,10 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         if q_loss:
             obs = batch.observations
             noise = th.randn((obs.shape[0], policy.chunk_dim), device=obs.device)
-            actions = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)
-            q = policy.critic(obs, actions, detach_params=True).mean(dim=0)
-            q_term = -q.mean()
+            actions = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)  # gradient through T steps
+            q_term, q_info = self._q_term(obs, actions)
             loss = loss + q_term
-            info["q_loss"] = q_term.detach()
-            info["q_pi"] = q.detach().mean()
+            info.update(q_info)
         return loss, info
 
 

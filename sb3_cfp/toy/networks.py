@@ -1,7 +1,7 @@
 """The toy example's flow actor and critic, and their updates (appendix ``App:toy_exp``, ``tab:toy_hyperparameters``).
 
 * :class:`FlowActor`: velocity field v_theta(s, x_t, t) over the 2-D normalised canvas coordinate of the destination,
-  2 hidden layers of 128, trained with L_Flow (:func:`flow_matching_loss`). Acting (:func:`flow_destinations`): 10
+  2 hidden layers of 128, trained with L_Flow (:func:`flow_matching_sum_loss`). Acting (:func:`flow_destinations`): 10
   Euler steps from Gaussian noise, clip to [-1, 1]^2, project onto the closest valid destination of the state.
 * :class:`Critic`: one-hot state (16) concatenated with the 2-D destination embedding, one tanh hidden layer of 48,
   a scalar output; TD loss with a' ~ pi_hat(.|s') and a Polyak target, tau = 0.02 (:func:`td_update`).
@@ -25,6 +25,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
+from sb3_cfp.common.networks import polyak_update_
 from sb3_cfp.toy.mdp import CANVAS_SIDE, ToyMDP
 
 
@@ -106,25 +108,27 @@ class Critic(nn.Module):
         return self.net(torch.cat([one_hot(states, self.n_states), actions], dim=1)).squeeze(-1)
 
 
-def flow_matching_loss(
+def flow_matching_sum_loss(
     actor: FlowActor, states: torch.Tensor, x1: torch.Tensor, x0: torch.Tensor, t: torch.Tensor
 ) -> torch.Tensor:
-    """L_Flow = E ||v_theta(s, x_t, t) - (x1 - x0)||^2 with x_t = (1 - t) x0 + t x1 (``App:toy_exp``).
+    """L_Flow as the toy example writes it: ``E ||v_theta(s, x_t, t) - (x1 - x0)||^2`` with the squared norm *summed*
+    over the action dims and averaged over the batch, i.e. ``action_dim`` times the per-dim mean of
+    :func:`sb3_cfp.common.flow.flow_matching_loss` (Appendix "Toy Example").
 
     :param actor: the velocity network
     :param states: (B,) int64 states
     :param x1: (B, 2) dataset actions (destination embeddings)
     :param x0: (B, 2) Gaussian noise
     :param t: (B, 1) flow times in [0, 1]
-    :return: scalar loss (mean over the batch of the squared norm)
+    :return: scalar loss
     """
-    x_t = (1.0 - t) * x0 + t * x1
-    return (actor(states, x_t, t) - (x1 - x0)).pow(2).sum(dim=1).mean()
+    return x1.shape[1] * flow_matching_loss(actor, states, x1, noise=x0, times=t)
 
 
 @torch.no_grad()
 def integrate_flow(actor: FlowActor, states: torch.Tensor, noise: torch.Tensor, n_steps: int = 10) -> torch.Tensor:
-    """Euler-integrate the flow from ``noise`` at t = 0 to t = 1 and clip to [-1, 1]^2 ("Flow steps 10").
+    """Euler-integrate the flow from ``noise`` at t = 0 to t = 1 and clip to [-1, 1]^2 ("Flow steps 10"), without
+    gradient: :func:`sb3_cfp.common.flow.euler_integrate` on the toy's velocity network.
 
     :param actor: the velocity network
     :param states: (B,) int64 states
@@ -132,12 +136,7 @@ def integrate_flow(actor: FlowActor, states: torch.Tensor, noise: torch.Tensor, 
     :param n_steps: number of Euler steps
     :return: (B, 2) clipped continuous actions
     """
-    x = noise
-    dt = 1.0 / n_steps
-    for k in range(n_steps):
-        t = torch.full((x.shape[0], 1), k * dt, dtype=x.dtype)
-        x = x + dt * actor(states, x, t)
-    return x.clamp(-1.0, 1.0)
+    return euler_integrate(actor, states, noise, n_steps)
 
 
 def project_to_valid(
@@ -226,23 +225,11 @@ def flow_update(
     :param t: (B, 1) flow times
     :return: the loss before the step
     """
-    loss = flow_matching_loss(actor, states, x1, x0, t)
+    loss = flow_matching_sum_loss(actor, states, x1, x0, t)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
     return float(loss.detach())
-
-
-@torch.no_grad()
-def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """``target <- (1 - tau) target + tau source`` ("Target update tau 0.02").
-
-    :param target: target network, updated in place
-    :param source: online network
-    :param tau: interpolation factor
-    """
-    for p_target, p_source in zip(target.parameters(), source.parameters()):
-        p_target.lerp_(p_source, tau)
 
 
 def td_update(
@@ -273,7 +260,7 @@ def td_update(
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
-    polyak_update(target, critic, tau)
+    polyak_update_(list(critic.parameters()), list(target.parameters()), tau)
     return float(loss.detach())
 
 

@@ -1,6 +1,6 @@
 """RL Zoo's ``ExperimentManager`` with what the flow algorithms need; every Zoo flag keeps its meaning.
 
-:class:`FlowExperimentManager` changes three things, and only for the keys of :data:`sb3_cfp.ALGORITHMS`:
+:class:`FlowExperimentManager` changes three things, and only for the keys of :data:`sb3_cfp.registry.KEYS`:
 
 1. **Callbacks.** It adds :class:`~sb3_cfp.zoo.callbacks.ZooPhases` (offline / warm-up phases with a checkpoint
    every ``--save-freq`` updates, then one evaluation at online step 0) and
@@ -31,9 +31,9 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_cfp import registry
 from sb3_cfp.common.callbacks import ResetCriticAndWarmup
 from sb3_cfp.zoo.callbacks import CSVLoggerCallback, ZooPhases
-from sb3_cfp.zoo.tables import ALGORITHM_KEYS
 
 _CHECKPOINT_RE = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
 
@@ -87,7 +87,7 @@ class FlowExperimentManager(ExperimentManager):
     @property
     def is_flow_algo(self) -> bool:
         """Whether the run uses one of the eight sb3-cfp variants."""
-        return self.algo in ALGORITHM_KEYS
+        return self.algo in registry.KEYS
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
         """RL Zoo's preprocessing; the eval env also gets the YAML's ``env_kwargs`` unless ``--eval-env-kwargs``.
@@ -147,7 +147,7 @@ class FlowExperimentManager(ExperimentManager):
             if self.truncate_last_trajectory:
                 close_last_online_episode(model.replay_buffer)
         print(
-            f"Resuming in phase {model.phase!r}: offline updates {model.offline_updates}/{model.offline_steps}, "
+            f"Resuming in phase {str(model.phase)!r}: offline updates {model.offline_updates}/{model.offline_steps}, "
             f"warm-up updates {model.warmup_updates}/{model.warmup_steps}"
         )
         return model

@@ -11,8 +11,8 @@ QC                            ``num_samples`` (best-of-N), ``learning_rate``
 every ``*_cfp`` variant       additionally ``warmup_steps``
 ============================  ==========================================================================
 
-The grids hold the values of the paper's tables (``tab:task_specific_hyperparameters``, ``tab:cfp_warmup_steps``)
-and their neighbours. The trial parameters have the constructor's names, so the converter
+The grids hold the values of the paper's tables (the task-specific hyperparameters and the CFP warm-up steps) and
+their neighbours. The trial parameters have the constructor's names, so the converter
 (:func:`convert_flow_params`, used by ``--storage ... --study-name ... --trial-id``) only casts them.
 Every other key (``offline_steps``, nets, ...) comes from the YAML entry; for affordable trials lower
 ``offline_steps`` / ``warmup_steps`` with ``-params`` and ``-n``.
@@ -25,7 +25,7 @@ from typing import Any
 
 import optuna
 
-from sb3_cfp.zoo.tables import ALGORITHM_KEYS, base_algorithm, is_cfp
+from sb3_cfp import registry
 
 ALPHA_CHOICES: tuple[int, ...] = (10, 30, 100, 300, 1000, 3000, 10000)
 """alpha grid (the paper uses 100, 300, 1000 and 10000)."""
@@ -64,14 +64,15 @@ def sample_flow_params(trial: optuna.Trial, algo: str) -> dict[str, Any]:
     """Sample the tuned hyperparameters of ``algo`` (see the module docstring).
 
     :param trial: the Optuna trial
-    :param algo: an RL Zoo key of :data:`~sb3_cfp.zoo.tables.ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     """
+    variant = registry.entry(algo)
     params: dict[str, Any] = {}
-    if base_algorithm(algo) == "qc":
+    if variant.family == "qc":
         params["num_samples"] = trial.suggest_categorical("num_samples", list(NUM_SAMPLES_CHOICES))
     else:
         params["alpha"] = trial.suggest_categorical("alpha", list(ALPHA_CHOICES))
-    if is_cfp(algo):
+    if variant.paradigm == "cfp":
         params["warmup_steps"] = trial.suggest_categorical("warmup_steps", list(WARMUP_STEPS_CHOICES))
     low, high = LEARNING_RATE_RANGE
     params["learning_rate"] = trial.suggest_float("learning_rate", low, high, log=True)
@@ -81,9 +82,9 @@ def sample_flow_params(trial: optuna.Trial, algo: str) -> dict[str, Any]:
 def make_sampler(algo: str) -> Sampler:
     """RL Zoo sampler of one variant (``HYPERPARAMS_SAMPLER[algo]``).
 
-    :param algo: an RL Zoo key of :data:`~sb3_cfp.zoo.tables.ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     """
-    base_algorithm(algo)  # validates the key
+    registry.entry(algo)  # validates the key
 
     def sampler(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
         return sample_flow_params(trial, algo)
@@ -93,7 +94,7 @@ def make_sampler(algo: str) -> Sampler:
     return sampler
 
 
-HYPERPARAMS_SAMPLER: dict[str, Sampler] = {algo: make_sampler(algo) for algo in ALGORITHM_KEYS}
+HYPERPARAMS_SAMPLER: dict[str, Sampler] = {algo: make_sampler(algo) for algo in registry.KEYS}
 HYPERPARAMS_CONVERTER: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
-    algo: convert_flow_params for algo in ALGORITHM_KEYS
+    algo: convert_flow_params for algo in registry.KEYS
 }

@@ -1,72 +1,38 @@
 """The paper's hyperparameter tables as data, and the RL Zoo entries built from them.
 
-Three tables of ``cfp-paper.tex`` are transcribed here, row by row:
+Three tables of the paper (Appendix "Experiment", section "Hyperparameters") are transcribed here, row by row:
 
-- ``tab:common_hyperparameters`` -> :data:`COMMON_HYPERPARAMETERS`;
-- ``tab:task_specific_hyperparameters`` (QC's N, the alpha of FQL / QCFQL-nstep / QCFQL, O2O and CFP columns) ->
-  :data:`TASK_SPECIFIC_ROWS`;
-- ``tab:cfp_warmup_steps`` -> :data:`WARMUP_STEPS_ROWS`.
+- the common hyperparameters table -> :data:`COMMON_HYPERPARAMETERS`;
+- the task-specific hyperparameters table (QC's N, the alpha of FQL / QCFQL-nstep / QCFQL, O2O and CFP columns)
+  -> :data:`TASK_SPECIFIC_ROWS`;
+- the CFP warm-up steps table -> :data:`WARMUP_STEPS_ROWS`.
 
-The paper does not give every constructor argument. The values chosen for the rest are collected in
-:data:`DESIGN_HYPERPARAMETERS` and documented in ``docs/zoo.md``.
+Everything else comes from where it is defined: the algorithm keys from :mod:`sb3_cfp.registry`, the tasks and the
+sparse domains from the sources' facts (:mod:`sb3_cfp.sources.ogbench.facts`, :mod:`sb3_cfp.sources.robomimic.facts`),
+the chunk length and flow steps from the classes' defaults (checked against the common table in the tests). The
+values the paper does not give are collected in :data:`DESIGN_HYPERPARAMETERS` and documented in ``docs/zoo.md``.
 
 :func:`paper_hyperparams` turns one (algorithm, task) cell into an RL Zoo YAML entry; :func:`zoo_config` builds
 the full YAML of a variant (the 28 tasks plus a ``default`` smoke entry). ``zoo_configs/*.yml`` are generated
-from these functions (:mod:`sb3_cfp.zoo.configs`). This module imports neither rl_zoo3 nor torch.
+from these functions (:mod:`sb3_cfp.zoo.configs`). This module imports neither rl_zoo3 nor optuna.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-ALGORITHM_KEYS: tuple[str, ...] = (
-    "fql",
-    "fql_cfp",
-    "qc",
-    "qc_cfp",
-    "qcfql",
-    "qcfql_cfp",
-    "qcfql_nstep",
-    "qcfql_nstep_cfp",
-)
-"""RL Zoo keys of the eight variants (the keys of :data:`sb3_cfp.ALGORITHMS`)."""
-
-OGBENCH_DOMAINS: tuple[str, ...] = ("cube-double", "cube-triple", "cube-quadruple", "puzzle-4x4", "scene")
-"""The five OGBench domains of the paper, in the tables' order."""
-
-OGBENCH_TASKS: tuple[int, ...] = (1, 2, 3, 4, 5)
-ROBOMIMIC_TASKS: tuple[str, ...] = ("lift", "can", "square")
-"""The three Robomimic tasks of the paper (multi-human ``mh`` low-dim data), in the tables' order."""
-
-
-def ogbench_task_id(domain: str, task: int) -> str:
-    """Env id of an OGBench singletask (``cube-double-play-singletask-task2-v0``).
-
-    :param domain: one of :data:`OGBENCH_DOMAINS`
-    :param task: 1..5
-    """
-    return f"{domain}-play-singletask-task{task}-v0"
-
-
-def robomimic_task_id(task: str) -> str:
-    """Env id of a Robomimic task (``lift-mh-low_dim``).
-
-    :param task: one of :data:`ROBOMIMIC_TASKS`
-    """
-    return f"{task}-mh-low_dim"
-
+from sb3_cfp import registry
+from sb3_cfp.sources.ogbench import facts as ogbench_facts
+from sb3_cfp.sources.robomimic import facts as robomimic_facts
 
 PAPER_TASKS: tuple[str, ...] = tuple(
-    [ogbench_task_id(d, t) for d in OGBENCH_DOMAINS for t in OGBENCH_TASKS]
-    + [robomimic_task_id(t) for t in ROBOMIMIC_TASKS]
+    [ogbench_facts.task_id(d, t) for d in ogbench_facts.DOMAINS for t in ogbench_facts.TASKS]
+    + [robomimic_facts.env_id(t) for t in robomimic_facts.TASKS]
 )
 """The 28 env ids of the paper's tables, in the tables' row order."""
 
-SPARSE_DOMAINS: frozenset[str] = frozenset({"scene"})
-"""Domains the paper runs with the sparse reward ("Scene-sparse"); env and data both use it by default."""
-
 # ------------------------------------------------------------------------------------------------------------------
-# tab:common_hyperparameters
+# The common hyperparameters table
 # ------------------------------------------------------------------------------------------------------------------
 
 COMMON_HYPERPARAMETERS: dict[str, Any] = {
@@ -85,26 +51,23 @@ COMMON_HYPERPARAMETERS: dict[str, Any] = {
     "depth": 4,
     "num_samples": 32,
 }
-"""Table ``tab:common_hyperparameters``: flow integration steps T are 4 for QCFQL-nstep and 10 otherwise; the
-chunk length h = 5 applies to the chunked algorithms (FQL acts on single actions, h = 1); N = 32 is QC's default,
-overridden per task by ``tab:task_specific_hyperparameters``."""
+"""The common hyperparameters table: flow integration steps T are 4 for QCFQL-nstep and 10 otherwise; the chunk
+length h = 5 applies to the chunked algorithms (FQL acts on single actions, h = 1); N = 32 is QC's default,
+overridden per task by the task-specific table."""
 
 # ------------------------------------------------------------------------------------------------------------------
-# tab:task_specific_hyperparameters
+# The task-specific hyperparameters table
 # columns: QC (N) O2O, QC (N) CFP, FQL (alpha) O2O, FQL (alpha) CFP, QCFQL-nstep (alpha) O2O, QCFQL-nstep (alpha) CFP,
 #          QCFQL (alpha) O2O, QCFQL (alpha) CFP
 # ------------------------------------------------------------------------------------------------------------------
 
-TASK_SPECIFIC_COLUMNS: tuple[str, ...] = (
-    "qc",
-    "qc_cfp",
-    "fql",
-    "fql_cfp",
-    "qcfql_nstep",
-    "qcfql_nstep_cfp",
-    "qcfql",
-    "qcfql_cfp",
+TASK_SPECIFIC_FAMILIES: tuple[str, ...] = ("qc", "fql", "qcfql_nstep", "qcfql")
+"""The table's column groups, in its order; each group has an O2O and a CFP column."""
+
+TASK_SPECIFIC_COLUMNS: tuple[str, ...] = tuple(
+    registry.sibling(family, paradigm).key for family in TASK_SPECIFIC_FAMILIES for paradigm in registry.PARADIGMS
 )
+"""The table's eight columns as algorithm keys."""
 
 TASK_SPECIFIC_ROWS: dict[str, tuple[int, int, int, int, int, int, int, int]] = {
     "cube-double-play-singletask-task1-v0": (32, 32, 300, 300, 100, 100, 100, 100),
@@ -136,14 +99,14 @@ TASK_SPECIFIC_ROWS: dict[str, tuple[int, int, int, int, int, int, int, int]] = {
     "can-mh-low_dim": (16, 16, 10000, 10000, 10000, 10000, 10000, 10000),
     "square-mh-low_dim": (16, 16, 10000, 10000, 10000, 10000, 10000, 10000),
 }
-"""Table ``tab:task_specific_hyperparameters``, one row per task (columns :data:`TASK_SPECIFIC_COLUMNS`)."""
+"""The task-specific hyperparameters table, one row per task (columns :data:`TASK_SPECIFIC_COLUMNS`)."""
 
 # ------------------------------------------------------------------------------------------------------------------
-# tab:cfp_warmup_steps
+# The CFP warm-up steps table
 # columns: QC-CFP, FQL-CFP, QCFQL-nstep-CFP, QCFQL-CFP
 # ------------------------------------------------------------------------------------------------------------------
 
-WARMUP_STEPS_COLUMNS: tuple[str, ...] = ("qc_cfp", "fql_cfp", "qcfql_nstep_cfp", "qcfql_cfp")
+WARMUP_STEPS_COLUMNS: tuple[str, ...] = tuple(registry.sibling(f, "cfp").key for f in TASK_SPECIFIC_FAMILIES)
 
 WARMUP_STEPS_ROWS: dict[str, tuple[int, int, int, int]] = {
     "cube-double-play-singletask-task1-v0": (10_000, 10_000, 10_000, 10_000),
@@ -175,7 +138,7 @@ WARMUP_STEPS_ROWS: dict[str, tuple[int, int, int, int]] = {
     "can-mh-low_dim": (10_000, 5_000, 10_000, 10_000),
     "square-mh-low_dim": (10_000, 5_000, 10_000, 5_000),
 }
-"""Table ``tab:cfp_warmup_steps``, one row per task (columns :data:`WARMUP_STEPS_COLUMNS`)."""
+"""The CFP warm-up steps table, one row per task (columns :data:`WARMUP_STEPS_COLUMNS`)."""
 
 # ------------------------------------------------------------------------------------------------------------------
 # Values the paper does not give
@@ -223,85 +186,56 @@ PAPER_POLICY_KWARGS = "dict(net_arch=[512, 512, 512, 512], n_critics=2)"
 string (evaluated by the Zoo)."""
 
 
-def _check_algo(algo: str) -> str:
-    if algo not in ALGORITHM_KEYS:
-        raise ValueError(f"unknown algorithm {algo!r}; expected one of {ALGORITHM_KEYS}")
-    return algo
-
-
 def _check_task(env_id: str) -> str:
     if env_id not in TASK_SPECIFIC_ROWS:
         raise ValueError(f"{env_id!r} is not one of the paper's 28 tasks: {PAPER_TASKS}")
     return env_id
 
 
-def is_cfp(algo: str) -> bool:
-    """Whether ``algo`` is a Critic-Free Pretraining variant (``*_cfp``).
-
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
-    """
-    return _check_algo(algo).endswith("_cfp")
-
-
-def base_algorithm(algo: str) -> str:
-    """The algorithm without its paradigm suffix: ``fql``, ``qc``, ``qcfql`` or ``qcfql_nstep``.
-
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
-    """
-    return _check_algo(algo).removesuffix("_cfp")
-
-
 def task_specific_value(algo: str, env_id: str) -> dict[str, int]:
-    """The per-task value of ``tab:task_specific_hyperparameters``: ``{"num_samples": N}`` for QC, else
-    ``{"alpha": alpha}``.
+    """The per-task value of the task-specific table: ``{"num_samples": N}`` for QC, else ``{"alpha": alpha}``.
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     :param env_id: one of :data:`PAPER_TASKS`
     """
-    value = TASK_SPECIFIC_ROWS[_check_task(env_id)][TASK_SPECIFIC_COLUMNS.index(_check_algo(algo))]
-    return {"num_samples": value} if base_algorithm(algo) == "qc" else {"alpha": value}
+    family = registry.entry(algo).family
+    value = TASK_SPECIFIC_ROWS[_check_task(env_id)][TASK_SPECIFIC_COLUMNS.index(algo)]
+    return {"num_samples": value} if family == "qc" else {"alpha": value}
 
 
 def warmup_steps(algo: str, env_id: str) -> int | None:
-    """The CFP warm-up steps of ``tab:cfp_warmup_steps`` (None for an O2O variant, which has no warm-up).
+    """The CFP warm-up steps of the warm-up steps table (None for an O2O variant, which has no warm-up).
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     :param env_id: one of :data:`PAPER_TASKS`
     """
-    if not is_cfp(algo):
+    if registry.entry(algo).paradigm != "cfp":
         return None
     return WARMUP_STEPS_ROWS[_check_task(env_id)][WARMUP_STEPS_COLUMNS.index(algo)]
 
 
-def horizon(algo: str) -> int:
-    """Action chunk length: 1 for FQL (single actions), ``tab:common_hyperparameters``' h = 5 otherwise.
+def chunk_defaults(algo: str) -> dict[str, int]:
+    """``horizon`` and ``flow_steps`` of a variant: the class defaults (the common table's h and T).
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     """
-    return 1 if base_algorithm(algo) == "fql" else int(COMMON_HYPERPARAMETERS["horizon"])
-
-
-def flow_steps(algo: str) -> int:
-    """Flow integration steps T: 4 for QCFQL-nstep, 10 otherwise (``tab:common_hyperparameters``).
-
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
-    """
-    key = "flow_steps_qcfql_nstep" if base_algorithm(algo) == "qcfql_nstep" else "flow_steps"
-    return int(COMMON_HYPERPARAMETERS[key])
+    cls = registry.algorithm_class(algo)
+    return {"horizon": cls.default_horizon, "flow_steps": cls.default_flow_steps}
 
 
 def sparse_reward(env_id: str) -> bool:
-    """Whether the paper uses the sparse reward on this task (Scene only).
+    """Whether the paper uses the sparse reward on this task (the OGBench domains marked so: Scene).
 
     :param env_id: one of :data:`PAPER_TASKS`
     """
-    return _check_task(env_id).split("-play-")[0] in SPARSE_DOMAINS
+    _check_task(env_id)
+    return ogbench_facts.claims(env_id) and ogbench_facts.parse_ogbench_id(env_id).spec.sparse_by_default
 
 
 def paper_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     """The RL Zoo entry of one cell of the paper's tables (ordered as written to the YAML files).
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     :param env_id: one of :data:`PAPER_TASKS`
     """
     common = COMMON_HYPERPARAMETERS
@@ -325,8 +259,7 @@ def paper_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
         learning_starts=DESIGN_HYPERPARAMETERS["learning_starts"],
         train_freq=DESIGN_HYPERPARAMETERS["train_freq"],
         gradient_steps=DESIGN_HYPERPARAMETERS["gradient_steps"],
-        horizon=horizon(algo),
-        flow_steps=flow_steps(algo),
+        **chunk_defaults(algo),
         q_agg=DESIGN_HYPERPARAMETERS["q_agg"],
     )
     entry.update(task_specific_value(algo, env_id))
@@ -338,20 +271,20 @@ def paper_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
 def smoke_hyperparams(algo: str) -> dict[str, Any]:
     """The ``default`` entry of a variant: seconds on CPU, used by the CI tests (see :data:`SMOKE_HYPERPARAMETERS`).
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     """
+    variant = registry.entry(algo)
     entry = dict(SMOKE_HYPERPARAMETERS)
     entry["env_kwargs"] = dict(SMOKE_HYPERPARAMETERS["env_kwargs"])
     ordered: dict[str, Any] = {}
     for key, value in entry.items():
         ordered[key] = value
-        if key == "offline_steps" and is_cfp(algo):
+        if key == "offline_steps" and variant.paradigm == "cfp":
             ordered["warmup_steps"] = SMOKE_WARMUP_STEPS
         if key == "gradient_steps":
-            ordered["horizon"] = horizon(algo)
-            ordered["flow_steps"] = flow_steps(algo)
+            ordered.update(chunk_defaults(algo))
         if key == "q_agg":
-            if base_algorithm(algo) == "qc":
+            if variant.family == "qc":
                 ordered["num_samples"] = SMOKE_NUM_SAMPLES
             else:
                 ordered["alpha"] = SMOKE_ALPHA
@@ -361,7 +294,7 @@ def smoke_hyperparams(algo: str) -> dict[str, Any]:
 def zoo_config(algo: str) -> dict[str, dict[str, Any]]:
     """The content of ``zoo_configs/<algo>.yml``: the ``default`` smoke entry, then the 28 paper tasks.
 
-    :param algo: an RL Zoo key of :data:`ALGORITHM_KEYS`
+    :param algo: an RL Zoo key of :data:`sb3_cfp.registry.KEYS`
     """
     config: dict[str, dict[str, Any]] = {"default": smoke_hyperparams(algo)}
     for env_id in PAPER_TASKS:

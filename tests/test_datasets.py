@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import make_dataset
+from helpers import make_dataset
 
 from sb3_cfp.datasets import DatasetError, OfflineDataset, load_dataset, load_npz
 

@@ -1,11 +1,17 @@
-"""A tiny point-mass env and an offline dataset for it, for fast algorithm tests (no simulator needed)."""
+"""Shared test helpers: a tiny point-mass env, an offline dataset for it, and tiny models of every variant."""
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
+import yaml
 from gymnasium import spaces
 
+from sb3_cfp import ALGORITHMS
 from sb3_cfp.datasets import OfflineDataset
 
 
@@ -71,3 +77,44 @@ def make_dataset(num_episodes: int = 20, seed: int = 0, max_steps: int = 30, noi
         masks=np.asarray(masks, np.float32),
         name="point-noisy-expert",
     )
+
+
+TINY = dict(batch_size=16, policy_kwargs=dict(net_arch=[16, 16]), seed=0, phase_log_interval=5)
+"""Settings that make every variant run in milliseconds per update."""
+
+
+def make_model(key: str, env=None, offline_steps: int = 6, warmup_steps: int = 4, **kwargs):
+    """A tiny model of variant ``key`` on :class:`PointEnv` with a 4-episode dataset (chunked variants: h = 3)."""
+    cls = ALGORITHMS[key]
+    if cls.paradigm == "cfp":
+        kwargs.setdefault("warmup_steps", warmup_steps)
+    if key.startswith("qc") and not key.startswith("qcfql"):
+        kwargs.setdefault("num_samples", 4)
+    if key != "fql" and key != "fql_cfp":
+        kwargs.setdefault("horizon", 3)
+    kwargs.setdefault("dataset", make_dataset(4))
+    return cls(
+        "MlpPolicy",
+        env if env is not None else PointEnv(),
+        offline_steps=offline_steps,
+        **{**TINY, **kwargs},
+    )
+
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG_DIR = REPO / "zoo_configs"
+
+
+def read_zoo_yaml(algo: str) -> dict[str, Any]:
+    """``zoo_configs/<algo>.yml`` as RL Zoo reads it."""
+    with open(CONFIG_DIR / f"{algo}.yml") as f:
+        return yaml.safe_load(f)
+
+
+def zoo_policy_kwargs(value: Any) -> dict[str, Any]:
+    """RL Zoo evaluates a string ``policy_kwargs``; these only use ``dict(...)`` with literals."""
+    if isinstance(value, dict):
+        return value
+    call = ast.parse(value, mode="eval").body
+    assert isinstance(call, ast.Call) and getattr(call.func, "id", None) == "dict", value
+    return {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}

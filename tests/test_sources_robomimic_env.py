@@ -13,17 +13,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sb3_cfp.envs import robomimic as rme
+from sb3_cfp.sources.robomimic import env as rme
 
 IDS = [f"{task}-{kind}-low_dim" for task in ("lift", "can", "square") for kind in ("mh", "ph")]
 
 
 def test_ids_registered_with_string_entry_points_and_reference_limits() -> None:
-    rme.register_robomimic_envs()  # idempotent
-    rme.register_robomimic_envs()
+    rme.register_envs()  # idempotent
+    rme.register_envs()
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.entry_point == "sb3_cfp.envs.robomimic:RobomimicLowDimEnv"
+        assert spec.entry_point == "sb3_cfp.sources.robomimic.env:RobomimicLowDimEnv"
         assert spec.max_episode_steps == {"lift": 300, "can": 300, "square": 400}[env_id.split("-")[0]]
         assert spec.kwargs == {"task": env_id.split("-")[0]}
 
@@ -77,7 +77,7 @@ def test_lift_spaces_reset_and_step(lift_env: gym.Env) -> None:
 
 @needs_robosuite
 def test_success_terminates_with_reward_zero(lift_env: gym.Env) -> None:
-    from sb3_cfp.datasets.robomimic_scripted import LiftPolicy
+    from sb3_cfp.sources.robomimic.generate import LiftPolicy
 
     obs, _ = lift_env.reset(seed=0)
     rs_env = lift_env.unwrapped.robosuite_env

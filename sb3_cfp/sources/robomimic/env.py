@@ -11,7 +11,7 @@ four observation keys. This module does the same directly:
   observations on, and robosuite's own horizon is ignored (``ignore_done=True``): the time limit is the wrapper's.
 - **Observation.** The concatenation of ``robot0_eef_pos`` (3), ``robot0_eef_quat`` (4), ``robot0_gripper_qpos`` (2)
   and ``object`` (robosuite's ``object-state``; 10 for Lift, 14 for Can and Square), as float32: Lift 19-d, Can and
-  Square 23-d. This is exactly the order of :func:`sb3_cfp.datasets.robomimic.load_robomimic`.
+  Square 23-d. This is exactly the order of :func:`sb3_cfp.sources.robomimic.load.load_robomimic`.
 - **Action.** ``Box(-1, 1, (7,))``: OSC_POSE deltas (xyz, axis-angle) and the gripper (-1 open, +1 closed).
 - **Reward and termination (as QC).** ``reward = success - 1`` (0 on a success state, else -1: the sparse robosuite
   reward shifted by ``reward_shift=-1``), and the episode terminates on success. ``info["success"]`` and
@@ -38,21 +38,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_cfp.datasets.robomimic import DEFAULT_OBS_KEYS
-
-TASK_TO_ENV_NAME: dict[str, str] = {"lift": "Lift", "can": "PickPlaceCan", "square": "NutAssemblySquare"}
-"""Robomimic task name -> robosuite environment name."""
-
-ENV_NAME_TO_TASK: dict[str, str] = {v: k for k, v in TASK_TO_ENV_NAME.items()}
-
-MAX_EPISODE_STEPS: dict[str, int] = {"lift": 300, "can": 300, "square": 400}
-"""Episode time limits of the reference code (QC ``envs/robomimic_utils.py``); the CFP paper's table says 500."""
-
-PAPER_EPISODE_LENGTH: int = 500
-"""Episode length given for lift/can/square in the CFP paper's table of environments (robomimic's MH horizon)."""
-
-DATASET_TYPES: tuple[str, ...] = ("mh", "ph")
-"""Dataset types for which env ids are registered."""
+from sb3_cfp.sources.robomimic.facts import (
+    DATASET_TYPES,
+    DEFAULT_OBS_KEYS,
+    ENV_NAME_TO_TASK,
+    MAX_EPISODE_STEPS,
+    PAPER_EPISODE_LENGTH,
+    TASK_TO_ENV_NAME,
+    check_task,
+    env_id,
+)
 
 ROBOSUITE_ENV_TYPE: int = 1
 """The ``type`` field robomimic writes into ``env_args`` for robosuite envs."""
@@ -90,12 +85,6 @@ def robomimic_obs_key(key: str) -> str:
     return key
 
 
-def _check_task(task: str) -> str:
-    if task not in TASK_TO_ENV_NAME:
-        raise ValueError(f"unknown robomimic task {task!r}; expected one of {sorted(TASK_TO_ENV_NAME)}")
-    return task
-
-
 def standard_env_meta(task: str) -> dict[str, Any]:
     """Robomimic's standard robosuite settings for a task, in the ``env_args`` format of robomimic hdf5 files.
 
@@ -105,7 +94,7 @@ def standard_env_meta(task: str) -> dict[str, Any]:
     :param task: ``lift``, ``can`` or ``square``
     :return: ``{"env_name", "env_version", "type", "env_kwargs"}``
     """
-    _check_task(task)
+    check_task(task)
     from robosuite.controllers import load_composite_controller_config
 
     controller = load_composite_controller_config(controller="BASIC", robot="Panda")
@@ -264,7 +253,7 @@ class RobomimicLowDimEnv(gym.Env):
         if dataset_path is not None:
             env_meta = read_env_meta(dataset_path)
             file_task = ENV_NAME_TO_TASK.get(env_meta["env_name"])
-            if task is not None and file_task != _check_task(task):
+            if task is not None and file_task != check_task(task):
                 raise ValueError(
                     f"task {task!r} does not match the env of {os.fspath(dataset_path)!r} "
                     f"(env_name {env_meta['env_name']!r})"
@@ -272,7 +261,7 @@ class RobomimicLowDimEnv(gym.Env):
             task = file_task
         else:
             assert task is not None
-            env_meta = standard_env_meta(_check_task(task))
+            env_meta = standard_env_meta(check_task(task))
         if max_episode_steps is not None and max_episode_steps <= 0:
             raise ValueError(f"max_episode_steps must be positive or None, got {max_episode_steps}")
         if not obs_keys:
@@ -361,16 +350,7 @@ class RobomimicLowDimEnv(gym.Env):
         self.robosuite_env.close()
 
 
-def env_id(task: str, dataset_type: str = "mh") -> str:
-    """The registered gymnasium id of a robomimic task (``lift-mh-low_dim``).
-
-    :param task: ``lift``, ``can`` or ``square``
-    :param dataset_type: ``mh`` or ``ph``
-    """
-    return f"{_check_task(task)}-{dataset_type}-low_dim"
-
-
-def register_robomimic_envs() -> None:
+def register_envs() -> None:
     """Register ``{lift,can,square}-{mh,ph}-low_dim`` with gymnasium (string entry points; safe to call twice)."""
     for task, limit in MAX_EPISODE_STEPS.items():
         for dataset_type in DATASET_TYPES:
@@ -379,7 +359,7 @@ def register_robomimic_envs() -> None:
                 continue
             gym.register(
                 id=name,
-                entry_point="sb3_cfp.envs.robomimic:RobomimicLowDimEnv",
+                entry_point="sb3_cfp.sources.robomimic.env:RobomimicLowDimEnv",
                 max_episode_steps=limit,
                 kwargs={"task": task},
             )

@@ -13,7 +13,9 @@ import pytest
 pytest.importorskip("ogbench")
 
 from sb3_cfp.datasets import DatasetError, load_dataset  # noqa: E402
-from sb3_cfp.datasets import ogbench as ogb  # noqa: E402
+from sb3_cfp.sources.ogbench import facts  # noqa: E402
+from sb3_cfp.sources.ogbench import generate as gen  # noqa: E402
+from sb3_cfp.sources.ogbench import load as ogb  # noqa: E402
 
 TASK2 = "cube-double-play-singletask-task2-v0"
 TRAIN = "cube-double-play-v0.npz"
@@ -60,20 +62,20 @@ def _task_goals(ogbench_env_id: str) -> np.ndarray:
 
 
 def test_parse_ids_and_domains() -> None:
-    parsed = ogb.parse_ogbench_id("puzzle-4x4-play-sparse-singletask-task3-v0")
+    parsed = facts.parse_ogbench_id("puzzle-4x4-play-sparse-singletask-task3-v0")
     assert (parsed.domain, parsed.task, parsed.sparse_marker) == ("puzzle-4x4", 3, True)
     assert parsed.ogbench_env_id == "puzzle-4x4-singletask-task3-v0"
-    default = ogb.parse_ogbench_id("puzzle-4x4-play-singletask-v0")
+    default = facts.parse_ogbench_id("puzzle-4x4-play-singletask-v0")
     assert default.task is None and default.resolved_task == 4 and default.ogbench_env_id == "puzzle-4x4-singletask-v0"
     for bad in ("cube-double-play-singletask-task6-v0", "cube-single-play-singletask-task1-v0", "cube-double"):
         with pytest.raises(ValueError, match="valid domains: cube-double, cube-triple"):
-            ogb.parse_ogbench_id(bad)
-    assert ogb.domain_of("cube-double-play-singletask-task2-v0") == "cube-double"
-    assert ogb.domain_of("scene-singletask-task1-v0") == "scene"
-    assert ogb.domain_of("cube-quadruple-play-v0") == "cube-quadruple"
+            facts.parse_ogbench_id(bad)
+    assert facts.domain_of("cube-double-play-singletask-task2-v0") == "cube-double"
+    assert facts.domain_of("scene-singletask-task1-v0") == "scene"
+    assert facts.domain_of("cube-quadruple-play-v0") == "cube-quadruple"
     with pytest.raises(ValueError, match="unknown OGBench domain"):
-        ogb.domain_of("cube-double-play-singletask-task9-v0")
-    assert ogb.split_sizes(2) == (2, 1) and ogb.split_sizes(1000) == (1000, 100) and ogb.split_sizes(25) == (25, 2)
+        facts.domain_of("cube-double-play-singletask-task9-v0")
+    assert gen.split_sizes(2) == (2, 1) and gen.split_sizes(1000) == (1000, 100) and gen.split_sizes(25) == (25, 2)
 
 
 # ---------------------------------------------------------------------------------------------------- generator
@@ -104,7 +106,7 @@ def test_generated_files_names_keys_dtypes(ogbench_data_dir: Path) -> None:
 
 def test_generation_is_seeded_and_worker_independent(ogbench_data_dir: Path, tmp_path: Path) -> None:
     # Same arguments with 2 spawned workers: byte-identical files.
-    result = ogb.generate_play_dataset(
+    result = gen.generate_play_dataset(
         "cube-double", tmp_path / "w2", num_episodes=2, max_episode_steps=201, seed=0, num_workers=2, progress=False
     )
     assert result.num_steps == 3 * EPISODE_ROWS and result.num_val_episodes == 1
@@ -114,7 +116,7 @@ def test_generation_is_seeded_and_worker_independent(ogbench_data_dir: Path, tmp
     reference = _raw(ogbench_data_dir / TRAIN)["observations"][:11]
     short = {}
     for seed in (0, 1):
-        res = ogb.generate_play_dataset(
+        res = gen.generate_play_dataset(
             "cube-double", tmp_path / f"s{seed}", num_episodes=1, max_episode_steps=11, seed=seed, progress=False
         )
         short[seed] = _raw(res.train_path)["observations"]
@@ -125,7 +127,7 @@ def test_generation_is_seeded_and_worker_independent(ogbench_data_dir: Path, tmp
 def test_generation_refuses_to_overwrite(ogbench_data_dir: Path) -> None:
     before = _sha(ogbench_data_dir / TRAIN)
     with pytest.raises(FileExistsError, match="overwrite=True"):
-        ogb.generate_play_dataset("cube-double", ogbench_data_dir, num_episodes=2, max_episode_steps=201)
+        gen.generate_play_dataset("cube-double", ogbench_data_dir, num_episodes=2, max_episode_steps=201)
     assert _sha(ogbench_data_dir / TRAIN) == before
 
 
@@ -143,21 +145,21 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path, monkeypatch: pyt
 
     monkeypatch.setattr(np, "savez_compressed", failing_savez)
     with pytest.raises(KeyboardInterrupt):
-        ogb.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
+        gen.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
     assert list(tmp_path.iterdir()) == []  # neither official file nor temp files
     monkeypatch.setattr(np, "savez_compressed", real_savez)
-    ogb.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
+    gen.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-val.npz", "a.npz"]
     with pytest.raises(FileExistsError):
-        ogb.write_npz_atomic({tmp_path / "a.npz": arrays})
-    ogb.write_npz_atomic({tmp_path / "a.npz": {"y": np.ones(3)}}, overwrite=True)
+        gen.write_npz_atomic({tmp_path / "a.npz": arrays})
+    gen.write_npz_atomic({tmp_path / "a.npz": {"y": np.ones(3)}}, overwrite=True)
     assert _raw(tmp_path / "a.npz").keys() == {"y"}
 
 
 def test_cli_generate_maps_full_env_id(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["generate", "--env", "cube-double-play-singletask-task2-v0", "--num-episodes", "1"]
     argv += ["--max-episode-steps", "11", "--out", str(tmp_path), "--no-progress"]
-    assert ogb.main(argv) == 0
+    assert gen.main(argv) == 0
     assert {p.name for p in tmp_path.iterdir()} == {TRAIN, VAL}
     assert " s (" in capsys.readouterr().out  # prints the time taken
 
@@ -165,16 +167,16 @@ def test_cli_generate_maps_full_env_id(tmp_path: Path, capsys: pytest.CaptureFix
 def test_scene_health_check() -> None:
     qpos = np.zeros((5, 25))
     qpos[:, 14:17] = [0.4, 0.0, 0.02]
-    assert ogb.scene_episode_is_healthy(qpos)
+    assert gen.scene_episode_is_healthy(qpos)
     right = qpos.copy()
     right[3, 15] = 0.29
-    assert not ogb.scene_episode_is_healthy(right)
+    assert not gen.scene_episode_is_healthy(right)
     left_on_table = qpos.copy()
     left_on_table[2, 15] = -0.31
-    assert not ogb.scene_episode_is_healthy(left_on_table)
+    assert not gen.scene_episode_is_healthy(left_on_table)
     left_in_drawer = left_on_table.copy()
     left_in_drawer[2, 16] = 0.07
-    assert ogb.scene_episode_is_healthy(left_in_drawer)
+    assert gen.scene_episode_is_healthy(left_in_drawer)
 
 
 # ---------------------------------------------------------------------------------------------------- loader
@@ -246,18 +248,18 @@ def test_rewards_masks_from_success_and_sparse(ogbench_data_dir: Path, tmp_path:
 
 
 def test_sparse_defaults() -> None:
-    assert ogb.resolve_sparse(ogb.parse_ogbench_id("scene-play-singletask-task2-v0"), None) is True
-    assert ogb.resolve_sparse(ogb.parse_ogbench_id("scene-play-singletask-task2-v0"), False) is False
-    assert ogb.resolve_sparse(ogb.parse_ogbench_id("puzzle-4x4-play-singletask-task4-v0"), None) is False
-    assert ogb.resolve_sparse(ogb.parse_ogbench_id("puzzle-4x4-play-sparse-singletask-task4-v0"), None) is True
+    assert facts.resolve_sparse(facts.parse_ogbench_id("scene-play-singletask-task2-v0"), None) is True
+    assert facts.resolve_sparse(facts.parse_ogbench_id("scene-play-singletask-task2-v0"), False) is False
+    assert facts.resolve_sparse(facts.parse_ogbench_id("puzzle-4x4-play-singletask-task4-v0"), None) is False
+    assert facts.resolve_sparse(facts.parse_ogbench_id("puzzle-4x4-play-sparse-singletask-task4-v0"), None) is True
 
 
 def test_default_dir_env_var_and_file_path(ogbench_data_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(ogb.ENV_VAR_DATA_DIR, str(ogbench_data_dir))
-    assert ogb.default_data_dir() == ogbench_data_dir
+    monkeypatch.setenv(facts.DATA_DIR.env_var, str(ogbench_data_dir))
+    assert facts.DATA_DIR.resolve() == ogbench_data_dir
     assert len(ogb.load_ogbench(TASK2)) == 400
-    monkeypatch.delenv(ogb.ENV_VAR_DATA_DIR)
-    assert ogb.default_data_dir() == Path("~/.ogbench/data").expanduser()
+    monkeypatch.delenv(facts.DATA_DIR.env_var)
+    assert facts.DATA_DIR.resolve() == Path("~/.ogbench/data").expanduser()
     as_file = ogb.load_ogbench(TASK2, dataset_dir=ogbench_data_dir / TRAIN, split="val")
     assert as_file.info["files"] == [str(ogbench_data_dir / VAL)]
 
@@ -267,7 +269,7 @@ def test_missing_files_give_generation_hint(ogbench_data_dir: Path, tmp_path: Pa
         ogb.load_ogbench("cube-triple-play-singletask-task1-v0", dataset_dir=ogbench_data_dir)
     message = str(info.value)
     assert str(ogbench_data_dir / "cube-triple-play-v0.npz") in message
-    assert "python -m sb3_cfp.datasets.ogbench generate --env cube-triple" in message
+    assert "python -m sb3_cfp.sources.ogbench generate --env cube-triple" in message
     assert "cube-triple-play-v0-val.npz" in message
     assert isinstance(info.value, FileNotFoundError) and isinstance(info.value, DatasetError)
 

@@ -1,4 +1,4 @@
-"""The env that belongs to a local Minari dataset, flattened the way :func:`sb3_cfp.datasets.minari.load_minari`
+"""The env that belongs to a local Minari dataset, flattened the way :func:`sb3_cfp.sources.minari.load.load_minari`
 flattens the dataset's observations.
 
 :func:`make_minari_env` recovers the env recorded in the dataset (``MinariDataset.recover_environment``, a plain
@@ -17,14 +17,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_cfp.envs.wrappers import IsSuccessWrapper
+from sb3_cfp.sources.minari.facts import resolve_minari_dataset
+from sb3_cfp.sources.wrappers import IsSuccessWrapper
 
 
 def flatten_env(env: gym.Env, success_info: bool = True) -> gym.Env:
     """Flatten ``Dict``/``Tuple`` observations to float32 (as the loader) and optionally add ``info["is_success"]``.
 
     :param env: a gymnasium env
-    :param success_info: wrap in :class:`~sb3_cfp.envs.wrappers.IsSuccessWrapper` (the env's step info must hold
+    :param success_info: wrap in :class:`~sb3_cfp.sources.wrappers.IsSuccessWrapper` (the env's step info must hold
         ``success``, as gymnasium-robotics' maze and Adroit envs do)
     """
     if isinstance(env.observation_space, (spaces.Dict, spaces.Tuple)):
@@ -49,7 +50,7 @@ def make_minari_env(
 ) -> gym.Env:
     """Create the flattened env recorded in a local Minari dataset.
 
-    :param dataset_id: the Minari id (see :func:`sb3_cfp.datasets.minari.resolve_minari_dataset`)
+    :param dataset_id: the Minari id (see :func:`sb3_cfp.sources.minari.facts.resolve_minari_dataset`)
     :param dataset_dir: local Minari root (default ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``)
     :param eval_env: use the dataset's evaluation env spec when it has one
     :param success_info: copy ``info["success"]`` to ``info["is_success"]`` (see :func:`flatten_env`)
@@ -57,8 +58,6 @@ def make_minari_env(
     :raises ValueError: when the dataset records no env
     """
     import minari
-
-    from sb3_cfp.datasets.minari import resolve_minari_dataset
 
     resolved, data_path = resolve_minari_dataset(dataset_id, dataset_dir)
     mds = minari.MinariDataset(data_path)

@@ -16,8 +16,9 @@ import h5py  # noqa: E402
 from minari.data_collector import EpisodeBuffer  # noqa: E402
 
 from sb3_cfp.datasets import DatasetError, load_dataset  # noqa: E402
-from sb3_cfp.datasets import minari as mn  # noqa: E402
-from sb3_cfp.envs.minari import make_minari_env  # noqa: E402
+from sb3_cfp.sources.minari import facts  # noqa: E402
+from sb3_cfp.sources.minari import load as mn  # noqa: E402
+from sb3_cfp.sources.minari.env import make_minari_env  # noqa: E402
 
 gym.register_envs(gymnasium_robotics)
 
@@ -115,8 +116,8 @@ def test_dispatch_version_resolution_and_env_variable(minari_root: Path, monkeyp
     assert ds.info["dataset_id"] == DATASET_ID and ds.actions.max() == 1.0
     raw = mn.load_minari(DATASET_ID, dataset_dir=minari_root)
     np.testing.assert_allclose(ds.rewards, raw.rewards - 1.0, atol=1e-6)
-    monkeypatch.setenv(mn.ENV_DIR_VARIABLE, str(minari_root))
-    assert mn.list_local_minari_datasets() == [DATASET_ID]
+    monkeypatch.setenv(facts.DATA_DIR.env_var, str(minari_root))
+    assert facts.list_local_minari_datasets() == [DATASET_ID]
     assert len(load_dataset(f"minari:{DATASET_ID}")) == sum(LENGTHS)
 
 

@@ -15,9 +15,10 @@ import pytest
 pytest.importorskip("ogbench")
 
 from sb3_cfp.datasets.core import check_spaces  # noqa: E402
-from sb3_cfp.datasets.ogbench import PLAY_DATA, load_ogbench  # noqa: E402
-from sb3_cfp.envs import ogbench as ogb_envs  # noqa: E402
-from sb3_cfp.envs.wrappers import IsSuccessWrapper, SparseRewardWrapper, sparse_reward  # noqa: E402
+from sb3_cfp.sources.ogbench import env as ogb_envs  # noqa: E402
+from sb3_cfp.sources.ogbench import facts  # noqa: E402
+from sb3_cfp.sources.ogbench.load import load_ogbench  # noqa: E402
+from sb3_cfp.sources.wrappers import IsSuccessWrapper, SparseRewardWrapper, sparse_reward  # noqa: E402
 
 TASK2 = "cube-double-play-singletask-task2-v0"
 ZERO_ACTION = np.zeros(5, dtype=np.float32)
@@ -63,9 +64,9 @@ def test_spaces_match_dataset_and_is_success(ogbench_data_dir: Path) -> None:
     env.close()
 
 
-@pytest.mark.parametrize("domain", list(ogb_envs.OGBENCH_DOMAINS))
+@pytest.mark.parametrize("domain", list(facts.DOMAINS))
 def test_domain_tables_match_envs(domain: str) -> None:
-    spec, data_spec = ogb_envs.OGBENCH_DOMAINS[domain], PLAY_DATA[domain]
+    spec = data_spec = facts.DOMAINS[domain]
     env = ogb_envs.make_ogbench_env(f"{domain}-play-singletask-task1-v0", sparse=False)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (spec.obs_dim,) and env.action_space.shape == (5,)
@@ -155,13 +156,13 @@ def test_is_success_wrapper_requires_success_key() -> None:
 
 
 def test_registration() -> None:
-    ids = ogb_envs.ogbench_env_ids()
-    assert len(ogb_envs.ogbench_env_ids(include_default_task=False, include_sparse=False)) == 25
+    ids = facts.ogbench_env_ids()
+    assert len(facts.ogbench_env_ids(include_default_task=False, include_sparse=False)) == 25
     assert len(ids) == 60 and "scene-play-sparse-singletask-task5-v0" in ids and "puzzle-4x4-play-singletask-v0" in ids
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # re-registering would warn "Overriding environment"
-        ogb_envs.register_ogbench_envs()
-        ogb_envs.register_ogbench_envs()
+        ogb_envs.register_envs()
+        ogb_envs.register_envs()
     assert all(i in gymnasium.registry for i in ids)
     assert gymnasium.spec("cube-triple-play-singletask-task3-v0").max_episode_steps == 1000
 
@@ -181,7 +182,7 @@ def test_registration() -> None:
 
 def test_registration_imports_no_simulator() -> None:
     code = (
-        "import sys; from sb3_cfp.envs.ogbench import register_ogbench_envs; register_ogbench_envs(); "
+        "import sys; from sb3_cfp.sources.ogbench.env import register_envs; register_envs(); "
         "import gymnasium; assert 'cube-double-play-singletask-task2-v0' in gymnasium.registry; "
         "bad = [m for m in ('ogbench', 'mujoco', 'dm_control') if m in sys.modules]; assert not bad, bad"
     )

@@ -11,7 +11,8 @@ import pytest
 h5py = pytest.importorskip("h5py")
 
 from sb3_cfp.datasets import DatasetError, check_spaces, load_dataset  # noqa: E402
-from sb3_cfp.datasets import robomimic as rm  # noqa: E402
+from sb3_cfp.sources.robomimic import facts  # noqa: E402
+from sb3_cfp.sources.robomimic import load as rm  # noqa: E402
 
 OBS_SHAPES = {"robot0_eef_pos": (3,), "robot0_eef_quat": (4,), "robot0_gripper_qpos": (2,), "object": (10,)}
 EXTRA_KEYS = {"robot0_joint_pos": (7,)}  # stored, but not part of the flat observation
@@ -133,10 +134,10 @@ def test_name_maps_to_root_directory(tmp_path: Path, demos: dict[str, dict], mon
     target.parent.mkdir(parents=True)
     _write(target, demos)
     assert len(load_dataset("lift-mh-low_dim", dataset_dir=tmp_path)) == len(rm.load_robomimic(str(target)))
-    monkeypatch.setenv(rm.ENV_DIR_VARIABLE, str(tmp_path))
+    monkeypatch.setenv(facts.DATA_DIR.env_var, str(tmp_path))
     ds = load_dataset("lift-mh-low_dim")
     assert ds.name == "lift-mh-low_dim" and ds.info["path"] == str(target)
-    assert rm.robomimic_path("can-mg-low_dim", "/r") == "/r/can/mg/low_dim_sparse_v15.hdf5"
+    assert facts.robomimic_path("can-mg-low_dim", "/r") == Path("/r/can/mg/low_dim_sparse_v15.hdf5")
 
 
 def test_missing_file_says_where_and_how(tmp_path: Path) -> None:
@@ -144,7 +145,7 @@ def test_missing_file_says_where_and_how(tmp_path: Path) -> None:
         load_dataset("square-mh-low_dim", dataset_dir=tmp_path)
     msg = str(err.value)
     assert str(tmp_path / "square" / "mh" / "low_dim_v15.hdf5") in msg
-    assert "amandlek/robomimic" in msg and "sb3_cfp.datasets.robomimic_scripted" in msg
+    assert "amandlek/robomimic" in msg and "sb3_cfp.sources.robomimic" in msg
     with pytest.raises(DatasetError, match="does not exist"):
         load_dataset(str(tmp_path / "nope.hdf5"))
     with pytest.raises(DatasetError, match="not a robomimic dataset name"):
@@ -249,7 +250,7 @@ def test_scripted_file_refused_under_official_name(tmp_path: Path, demos: dict[s
 
 
 # ----------------------------------------------------------------------------------------------- scripted demos
-from sb3_cfp.datasets import robomimic_scripted as scripted  # noqa: E402
+from sb3_cfp.sources.robomimic import generate as scripted  # noqa: E402
 
 SEED = 3
 
@@ -299,7 +300,7 @@ def test_scripted_file_has_the_mh_layout(scripted_lift: Path) -> None:
 
 
 def test_scripted_demos_load_and_match_the_env(scripted_lift: Path) -> None:
-    from sb3_cfp.envs.robomimic import RobomimicLowDimEnv
+    from sb3_cfp.sources.robomimic.env import RobomimicLowDimEnv
 
     ds = load_dataset(str(scripted_lift))
     assert ds.info["source"] == "scripted" and ds.obs_dim == 19

@@ -20,7 +20,7 @@ Names: ``<task>-<type>-low_dim`` (e.g. ``lift-mh-low_dim``) maps to
 ``<root>/<task>/<type>/low_dim_v15.hdf5`` (``mg``: ``low_dim_sparse_v15.hdf5``), where ``<root>`` is ``dataset_dir``,
 else ``$SB3_CFP_ROBOMIMIC_DIR``, else ``~/.robomimic`` (QC's location). Anything ending in ``.hdf5``/``.h5`` is a
 file path. Files marked ``data.attrs["sb3_cfp_source"] == "scripted"`` (see
-:mod:`sb3_cfp.datasets.robomimic_scripted`) load only by path, never under an MH/PH/MG name.
+:mod:`sb3_cfp.sources.robomimic.generate`) load only by path, never under an MH/PH/MG name.
 """
 
 from __future__ import annotations
@@ -34,66 +34,28 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp.datasets.core import DatasetError, OfflineDataset, clip_actions
+from sb3_cfp.sources.robomimic.facts import (
+    DATA_DIR,
+    DEFAULT_OBS_KEYS,
+    SCRIPTED_GENERATE_COMMAND,
+    SCRIPTED_SOURCE,
+    SOURCE_ATTR,
+    dataset_file_name,
+    parse_robomimic_name,
+    robomimic_path,
+)
 
-DEFAULT_OBS_KEYS: tuple[str, ...] = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
-"""Observation keys concatenated into the flat observation, in this order (the env uses the same order)."""
-
-ENV_DIR_VARIABLE: str = "SB3_CFP_ROBOMIMIC_DIR"
-"""Environment variable naming the root directory of robomimic files."""
-
-DEFAULT_ROOT: str = os.path.join("~", ".robomimic")
-
-SCRIPTED_SOURCE: str = "scripted"
-
-_NAME_RE = re.compile(r"^(?P<task>[a-z_]+)-(?P<type>[a-z]+)-low_dim$")
 _DEMO_RE = re.compile(r"^demo_(\d+)$")
-
-
-def robomimic_root(dataset_dir: str | os.PathLike[str] | None = None) -> str:
-    """The directory robomimic names resolve under (``dataset_dir`` > ``$SB3_CFP_ROBOMIMIC_DIR`` > ``~/.robomimic``).
-
-    :param dataset_dir: explicit root directory
-    """
-    if dataset_dir is not None:
-        return os.path.expanduser(os.fspath(dataset_dir))
-    return os.path.expanduser(os.environ.get(ENV_DIR_VARIABLE) or DEFAULT_ROOT)
-
-
-def parse_robomimic_name(name: str) -> tuple[str, str]:
-    """Split ``<task>-<type>-low_dim`` into ``(task, type)``.
-
-    :param name: e.g. ``lift-mh-low_dim``
-    :raises DatasetError: when ``name`` is not of that form
-    """
-    match = _NAME_RE.match(name)
-    if match is None:
-        raise DatasetError(
-            f"{name!r} is not a robomimic dataset name: expected '<task>-<type>-low_dim' (e.g. 'lift-mh-low_dim') "
-            "or a path to an .hdf5 file"
-        )
-    return match["task"], match["type"]
-
-
-def robomimic_path(name: str, dataset_dir: str | os.PathLike[str] | None = None) -> str:
-    """The file a robomimic name maps to: ``<root>/<task>/<type>/low_dim_v15.hdf5`` (``mg``: ``low_dim_sparse_v15``).
-
-    :param name: e.g. ``lift-mh-low_dim``
-    :param dataset_dir: root directory (see :func:`robomimic_root`)
-    """
-    task, dataset_type = parse_robomimic_name(name)
-    filename = "low_dim_sparse_v15.hdf5" if dataset_type == "mg" else "low_dim_v15.hdf5"
-    return os.path.join(robomimic_root(dataset_dir), task, dataset_type, filename)
 
 
 def _missing_file_message(name: str, path: str) -> str:
     task, dataset_type = parse_robomimic_name(name)
-    filename = os.path.basename(path)
+    filename = dataset_file_name(dataset_type)
     return (
         f"robomimic dataset {name!r} not found at {path!r}. Put the official file there (robomimic v1.5 datasets: "
         f"HuggingFace Hub dataset 'amandlek/robomimic', file 'v1.5/{task}/{dataset_type}/{filename}'), or set "
-        f"dataset_dir=... / ${ENV_DIR_VARIABLE} to the directory holding '{task}/{dataset_type}/{filename}'. "
-        "Without network access, generate scripted demos (synthetic, not MH) with "
-        "'python -m sb3_cfp.datasets.robomimic_scripted --task lift --episodes 50 --out data/lift_scripted.hdf5' "
+        f"dataset_dir=... / ${DATA_DIR.env_var} to the directory holding '{task}/{dataset_type}/{filename}'. "
+        f"Without network access, generate scripted demos (synthetic, not MH) with '{SCRIPTED_GENERATE_COMMAND}' "
         "and load that file by its path."
     )
 
@@ -180,7 +142,7 @@ def load_robomimic(
     """Load a robomimic low-dim hdf5 file as single-step transitions (see the module docstring for the semantics).
 
     :param name_or_path: ``<task>-<type>-low_dim`` (e.g. ``lift-mh-low_dim``) or a path to an ``.hdf5`` file
-    :param dataset_dir: root directory names resolve under (default ``$SB3_CFP_ROBOMIMIC_DIR`` or ``~/.robomimic``)
+    :param dataset_dir: root directory names resolve under (default :data:`~sb3_cfp.sources.robomimic.facts.DATA_DIR`)
     :param filter_key: keep only the demos listed in ``mask/<filter_key>`` (e.g. ``train``, ``better``)
     :param reward_shift: added to the stored rewards (-1 as the reference code)
     :param action_clip_eps: clip actions to ``[-1 + eps, 1 - eps]``; ``None`` keeps them as stored (they must still
@@ -198,10 +160,10 @@ def load_robomimic(
             raise DatasetError(
                 f"robomimic dataset file {path!r} does not exist. Official files: HuggingFace Hub dataset "
                 "'amandlek/robomimic' (v1.5/<task>/<type>/low_dim_v15.hdf5); scripted demos (synthetic, not MH): "
-                f"'python -m sb3_cfp.datasets.robomimic_scripted --task lift --episodes 50 --out {raw}'"
+                f"'{SCRIPTED_GENERATE_COMMAND.replace('data/lift_scripted.hdf5', raw)}'"
             )
     else:
-        path, official_name = robomimic_path(raw, dataset_dir), raw
+        path, official_name = os.fspath(robomimic_path(raw, dataset_dir)), raw
         if not os.path.isfile(path):
             raise DatasetError(_missing_file_message(raw, path))
     if not obs_keys:
@@ -215,10 +177,10 @@ def load_robomimic(
         if "data" not in f:
             raise DatasetError(f"{path}: no 'data' group (top-level keys: {sorted(f.keys())}); not a robomimic file")
         data = f["data"]
-        source = _decode(data.attrs.get("sb3_cfp_source", "robomimic"))
+        source = _decode(data.attrs.get(SOURCE_ATTR, "robomimic"))
         if official_name is not None and source == SCRIPTED_SOURCE:
             raise DatasetError(
-                f"{path} holds scripted demos (data.attrs['sb3_cfp_source'] == 'scripted'), not the official "
+                f"{path} holds scripted demos (data.attrs['{SOURCE_ATTR}'] == '{SCRIPTED_SOURCE}'), not the official "
                 f"{official_name!r} data; load it by its file path so it is labelled as scripted"
             )
         env_meta = _parse_env_args(_decode(data.attrs["env_args"]) if "env_args" in data.attrs else None, path)

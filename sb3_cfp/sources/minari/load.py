@@ -20,88 +20,22 @@ Transitions (episode of T steps -> T rows):
   episode); ``masks = 1 - terminated``: truncation (a time limit) keeps the bootstrap.
 
 The env is checked when the dataset records one: ``dataset.recover_environment()`` must have the same observation
-structure and the same action space shape/bounds (``check_env=True``). Use :func:`sb3_cfp.envs.minari.make_minari_env`
-for the matching flattened env.
+structure and the same action space shape/bounds (``check_env=True``). Use
+:func:`sb3_cfp.sources.minari.env.make_minari_env` for the matching flattened env.
 """
 
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from sb3_cfp.datasets.core import DatasetError, OfflineDataset, check_spaces
-
-ENV_DIR_VARIABLE: str = "MINARI_DATASETS_PATH"
-"""Minari's environment variable for the root directory of local datasets."""
-
-DEFAULT_ROOT: str = os.path.join("~", ".minari", "datasets")
-
-_VERSION_RE = re.compile(r"-v(\d+)$")
+from sb3_cfp.sources.minari.facts import DATA_DIR, PREFIX, resolve_minari_dataset
 
 ARRAY_ORDER: tuple[str, ...] = ("observations", "next_observations", "actions", "rewards", "terminals", "masks")
-
-
-def minari_root(dataset_dir: str | os.PathLike[str] | None = None) -> str:
-    """The local Minari root: ``dataset_dir`` > ``$MINARI_DATASETS_PATH`` > ``~/.minari/datasets``.
-
-    :param dataset_dir: explicit root directory
-    """
-    if dataset_dir is not None:
-        return os.path.expanduser(os.fspath(dataset_dir))
-    return os.path.expanduser(os.environ.get(ENV_DIR_VARIABLE) or DEFAULT_ROOT)
-
-
-def list_local_minari_datasets(dataset_dir: str | os.PathLike[str] | None = None) -> list[str]:
-    """Ids of the datasets under the local root (directories holding ``data/metadata.json``), sorted.
-
-    :param dataset_dir: root directory (see :func:`minari_root`)
-    """
-    root = minari_root(dataset_dir)
-    found: list[str] = []
-    if not os.path.isdir(root):
-        return found
-    for current, dirs, _files in os.walk(root):
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        if os.path.isfile(os.path.join(current, "data", "metadata.json")):
-            found.append(os.path.relpath(current, root).replace(os.sep, "/"))
-            dirs[:] = []
-    return sorted(found)
-
-
-def resolve_minari_dataset(dataset_id: str, dataset_dir: str | os.PathLike[str] | None = None) -> tuple[str, str]:
-    """The local ``(dataset_id, data directory)`` of a dataset id; without ``-vN``, the highest local version.
-
-    :param dataset_id: e.g. ``sb3_cfp/pointmaze-umaze/scripted-v0`` or ``D4RL/door/human-v2``
-    :param dataset_dir: root directory (see :func:`minari_root`)
-    :raises DatasetError: when the dataset is not local (the message lists the local datasets)
-    """
-    if not dataset_id or dataset_id.startswith("/") or ".." in dataset_id.split("/"):
-        raise DatasetError(f"invalid Minari dataset id {dataset_id!r}")
-    root = minari_root(dataset_dir)
-    local = list_local_minari_datasets(root)
-    resolved = dataset_id
-    if _VERSION_RE.search(dataset_id) is None:
-        versions = [
-            (int(m.group(1)), d)
-            for d in local
-            if d.startswith(dataset_id + "-v") and (m := _VERSION_RE.search(d)) and d[: m.start()] == dataset_id
-        ]
-        if versions:
-            resolved = max(versions)[1]
-    data_path = os.path.join(root, *resolved.split("/"), "data")
-    if not os.path.isfile(os.path.join(data_path, "metadata.json")):
-        shown = ", ".join(local[:30]) + (" ..." if len(local) > 30 else "") if local else "none"
-        raise DatasetError(
-            f"Minari dataset {dataset_id!r} is not available locally under {root!r} (local datasets: {shown}). "
-            f"sb3_cfp never downloads: run 'minari download {dataset_id}' where there is network access and copy "
-            f"the dataset directory into {root!r}, or pass dataset_dir=... / set ${ENV_DIR_VARIABLE} to the root "
-            "that holds it"
-        )
-    return resolved, data_path
 
 
 def write_minari_dataset(
@@ -129,16 +63,16 @@ def write_minari_dataset(
 
     if not episodes:
         raise DatasetError(f"{dataset_id}: no episodes to write")
-    root = minari_root(dataset_dir)
-    previous = os.environ.get(ENV_DIR_VARIABLE)
-    os.environ[ENV_DIR_VARIABLE] = root
+    root = str(DATA_DIR.resolve(dataset_dir))
+    previous = os.environ.get(DATA_DIR.env_var)
+    os.environ[DATA_DIR.env_var] = root
     try:
         return minari.create_dataset_from_buffers(dataset_id, list(episodes), env=env, data_format="hdf5", **metadata)
     finally:
         if previous is None:
-            del os.environ[ENV_DIR_VARIABLE]
+            del os.environ[DATA_DIR.env_var]
         else:
-            os.environ[ENV_DIR_VARIABLE] = previous
+            os.environ[DATA_DIR.env_var] = previous
 
 
 def _flatten(space: Any, value: Any, length: int, where: str) -> np.ndarray:
@@ -206,7 +140,8 @@ def load_minari(
 ) -> OfflineDataset:
     """Load a local Minari dataset as single-step transitions (see the module docstring for the semantics).
 
-    :param dataset_id: the Minari id (``namespace/name-vN``; without ``-vN`` the highest local version)
+    :param dataset_id: the Minari id (``namespace/name-vN``; without ``-vN`` the highest local version), with or
+        without the ``minari:`` prefix of :func:`~sb3_cfp.datasets.load_dataset` names
     :param dataset_dir: local root (default ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``)
     :param reward_shift: added to the stored rewards
     :param action_clip_eps: clip actions to ``[low + eps, high - eps]``; ``None`` keeps them as stored
@@ -217,7 +152,7 @@ def load_minari(
     import minari
     from gymnasium import spaces
 
-    resolved, data_path = resolve_minari_dataset(dataset_id, dataset_dir)
+    resolved, data_path = resolve_minari_dataset(dataset_id.removeprefix(PREFIX), dataset_dir)
     try:
         mds = minari.MinariDataset(data_path)
     except Exception as exc:  # minari raises ValueError/KeyError/AssertionError on malformed metadata

@@ -3,7 +3,7 @@
 The official robomimic MH files need a download. These scripted demos are a stand-in for tests and examples that
 must run on *real robosuite data* offline. **They are synthetic scripted data, not MH**: every file is marked with
 ``data.attrs["sb3_cfp_source"] = "scripted"``, the loader reports ``info["source"] == "scripted"``, and
-:func:`sb3_cfp.datasets.robomimic.load_robomimic` refuses to serve such a file under an ``-mh-``/``-ph-`` name.
+:func:`sb3_cfp.sources.robomimic.load.load_robomimic` refuses to serve such a file under an ``-mh-``/``-ph-`` name.
 
 Controller: a phase-based proportional controller on ``robot0_eef_pos`` and the object position, sent through the
 default OSC_POSE controller (no rotation command). Gaussian noise of standard deviation ``sigma`` is added to the
@@ -31,7 +31,7 @@ Layout written (robomimic ``dataset_states_to_obs.py`` with ``--done_mode 2``):
 
 Command line (prints the success rate)::
 
-    python -m sb3_cfp.datasets.robomimic_scripted --task lift --episodes 50 --out data/lift_scripted.hdf5
+    python -m sb3_cfp.sources.robomimic --task lift --episodes 50 --out data/lift_scripted.hdf5
 """
 
 from __future__ import annotations
@@ -40,22 +40,18 @@ import argparse
 import dataclasses
 import json
 import os
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from sb3_cfp.envs.robomimic import MAX_EPISODE_STEPS, make_robosuite_env, robomimic_obs_key, standard_env_meta
+from sb3_cfp.sources.robomimic.env import make_robosuite_env, robomimic_obs_key, standard_env_meta
+from sb3_cfp.sources.robomimic.facts import MAX_EPISODE_STEPS, SCRIPTED_SOURCE, SOURCE_ATTR
 
 SCRIPTED_TASKS: tuple[str, ...] = ("lift", "can")
 """Tasks with a scripted controller."""
 
-SOURCE_ATTR: str = "sb3_cfp_source"
-"""Attribute of the ``data`` group that marks the origin of a file."""
-
-SOURCE_SCRIPTED: str = "scripted"
 
 DEFAULT_NOISE_LEVELS: dict[str, float] = {"better": 0.05, "okay": 0.2, "worse": 0.5}
 """Noise standard deviation per quality label, cycled over the episodes."""
@@ -271,7 +267,7 @@ def write_robomimic_hdf5(
     env_meta: dict[str, Any],
     quality: Sequence[str] | None = None,
     valid_fraction: float = 0.1,
-    source: str = SOURCE_SCRIPTED,
+    source: str = SCRIPTED_SOURCE,
     generator_info: dict[str, Any] | None = None,
 ) -> None:
     """Write episodes in the robomimic MH hdf5 layout (see the module docstring).
@@ -435,7 +431,7 @@ def generate_scripted_demos(
         "max_steps": limit,
         "post_success_steps": post_success_steps,
     }
-    write_robomimic_hdf5(out, episodes, env_meta, quality, valid_fraction, SOURCE_SCRIPTED, info)
+    write_robomimic_hdf5(out, episodes, env_meta, quality, valid_fraction, SCRIPTED_SOURCE, info)
     return GenerationResult(
         path=os.fspath(out),
         attempted=num_episodes,
@@ -453,7 +449,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: exit status
     """
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_cfp.datasets.robomimic_scripted",
+        prog="python -m sb3_cfp.sources.robomimic",
         description="Write scripted (synthetic, not MH) robomimic demos in the MH hdf5 layout.",
     )
     parser.add_argument("--task", choices=SCRIPTED_TASKS, required=True)
@@ -493,7 +489,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"({per_quality}); wrote {result.written} scripted demos to {result.path} in {result.seconds:.1f} s"
     )
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

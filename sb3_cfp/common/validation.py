@@ -1,0 +1,113 @@
+"""Hyperparameter checks, each defined once; every public constructor that takes the value calls the same check.
+
+Errors name the parameter and the value, so a bad YAML entry or keyword argument is found at once.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+Q_AGGREGATIONS: tuple[str, ...] = ("mean", "min")
+"""How an ensemble's values are aggregated in TD targets and best-of-N scores ('mean': the references' default)."""
+
+
+def check_count(name: str, value: Any, minimum: int) -> int:
+    """An integer hyperparameter ``>= minimum`` (integral floats such as YAML's ``1e6`` are accepted).
+
+    :param name: parameter name for the error message
+    :param value: the value
+    :param minimum: smallest allowed value
+    :raises ValueError: naming the parameter
+    """
+    integral = isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())
+    if isinstance(value, bool) or not integral:
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def check_real(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:
+    """A real hyperparameter in ``[low, high]`` (``(low, high]`` with ``low_open``); NaN and inf are rejected.
+
+    :param name: parameter name for the error message
+    :param value: the value
+    :param low: lower bound
+    :param high: upper bound
+    :param low_open: exclude ``low`` itself
+    :raises ValueError: naming the parameter
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < low or value > high or (low_open and value == low):
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{name} must lie in {bracket}{low}, {high}], got {value}")
+    return value
+
+
+def check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    """One of a fixed set of strings.
+
+    :param name: parameter name for the error message
+    :param value: the value
+    :param choices: the allowed values
+    :raises ValueError: naming the parameter and the choices
+    """
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return str(value)
+
+
+def check_q_agg(value: Any) -> str:
+    """``q_agg``: 'mean' or 'min'.
+
+    :param value: the value
+    """
+    if value not in Q_AGGREGATIONS:
+        raise ValueError(f"q_agg must be 'mean' or 'min', got {value!r}")
+    return str(value)
+
+
+def check_offline_ratio(value: Any) -> float | None:
+    """``offline_ratio``: None (uniform over all stored transitions) or a fraction in [0, 1].
+
+    :param value: the value
+    """
+    return None if value is None else check_real("offline_ratio", value, 0.0, 1.0)
+
+
+def check_positive_real(name: str, value: Any) -> float:
+    """A finite real ``> 0`` (learning rates).
+
+    :param name: parameter name
+    :param value: the value
+    """
+    return check_real(name, value, 0.0, math.inf, low_open=True)
+
+
+def check_non_negative_real(name: str, value: Any) -> float:
+    """A finite real ``>= 0`` (loss weights such as ``alpha``).
+
+    :param name: parameter name
+    :param value: the value
+    """
+    return check_real(name, value, 0.0, math.inf)
+
+
+def check_env_id(env_id: str) -> str:
+    """A registered gymnasium id (``import sb3_cfp`` registers the project's ids first).
+
+    :param env_id: the id
+    :raises ValueError: naming the id, with similar registered ids
+    """
+    import gymnasium as gym
+
+    if env_id not in gym.registry:
+        close = [k for k in gym.registry if env_id.split("-")[0] in k][:8]
+        raise ValueError(f"unknown env id {env_id!r}" + (f"; similar registered ids: {close}" if close else ""))
+    return env_id

@@ -1,0 +1,9 @@
+"""OGBench manipulation domains: facts, env factory, loader and generator (``python -m sb3_cfp.sources.ogbench``).
+
+- :mod:`~sb3_cfp.sources.ogbench.facts`: ids, domains, tasks, sparse rules, the data directory (no simulator import);
+- :mod:`~sb3_cfp.sources.ogbench.env`: :func:`~sb3_cfp.sources.ogbench.env.make_ogbench_env` and the gymnasium
+  registration;
+- :mod:`~sb3_cfp.sources.ogbench.load`: :func:`~sb3_cfp.sources.ogbench.load.load_ogbench` (official or generated
+  files -> :class:`~sb3_cfp.datasets.OfflineDataset`);
+- :mod:`~sb3_cfp.sources.ogbench.generate`: the seeded 'play' data generator.
+"""
