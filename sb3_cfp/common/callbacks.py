@@ -35,7 +35,7 @@ class ResetCriticAndWarmup(BaseCallback):
 
     At training start (after the offline phase), the critic, its target and the critic optimiser are re-created
     from a fresh initialisation; the actor and its optimiser are kept. Then ``warmup_steps`` normal actor + critic
-    updates run on the offline data only, and online learning takes over (paper Alg. ``alg:our_cfp``).
+    updates run on the offline data only, and online learning takes over (the CFP algorithm box of the paper).
 
     :param warmup_steps: warm-up updates (default: the model's ``warmup_steps``); 0 goes straight online
     :param q_loss: keep the actor's Q-loss during warm-up (default: the model's ``warmup_q_loss``); False is the
