@@ -1,0 +1,461 @@
+"""The two jobs of a grid, as one worker process runs them: a shared offline phase, and one run.
+
+- **pretrain** (one per pretraining key): build the model, run its offline phase with checkpoints, save the model
+  and the generator states at the end of the phase (``pretrained/<key>/model.zip`` and ``rng.pt``).
+- **run**: load the shared pretrained model with the run's own post-offline settings (or, without reuse, build it
+  and run the offline phase here), restore the generator states, evaluate after the offline phase, run the CFP
+  warm-up and evaluate again, then fine-tune online with an evaluation every ``evaluation.every`` env steps and a
+  checkpoint every ``checkpoint_every`` env steps; write ``evaluations.json`` and the final model.
+
+Restoring the generator states saved at the end of the offline phase makes a run that reuses a checkpoint
+identical, bit for bit, to one that ran its own offline phase with the same seed: evaluations run inside
+:func:`~sb3_cfp.experiments.evaluation.isolated_rng`, saving and loading are exact, and the offline data are
+reloaded deterministically (tested in ``tests/test_experiments.py``).
+
+:func:`execute` never raises: a failure is recorded in the job's status file with its traceback and returned.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+SINGLE_THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""Set for every worker: each run is one process with one torch thread and one BLAS thread."""
+
+EVALUATIONS_FORMAT = "sb3_cfp.experiments/evaluations/1"
+
+
+def single_threaded() -> None:
+    """Limit this process to one torch thread and one BLAS thread (BLAS: effective if set before numpy loads)."""
+    for var, value in SINGLE_THREAD_ENV.items():
+        os.environ.setdefault(var, value)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch as th
+
+    th.set_num_threads(1)
+
+
+def execute(job: dict[str, Any], dependency: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run one job; returns ``{"job_id", "kind", "status", "wall_s", "error"}`` and never raises.
+
+    :param job: a job of :func:`sb3_cfp.experiments.runner.plan_jobs`
+    :param dependency: the result of the job this one depends on (its pretraining), if any
+    """
+    single_threaded()
+    start = time.perf_counter()
+    result: dict[str, Any] = {"job_id": job["job_id"], "kind": job["kind"], "status": "done", "error": None}
+    try:
+        if dependency is not None and dependency.get("status") != "done":
+            _record_dependency_failure(job, dependency)
+            result.update(status="failed", error=f"pretraining {dependency.get('job_id')} failed")
+        elif job["kind"] == "pretrain":
+            result.update(run_pretrain(job))
+        elif job["kind"] == "run":
+            result.update(run_one(job))
+        else:
+            raise ValueError(f"unknown job kind {job['kind']!r}")
+    except Exception as exc:  # recorded in the status file by the job itself; reported, never raised
+        result.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+    result["wall_s"] = time.perf_counter() - start
+    return result
+
+
+def _record_dependency_failure(job: dict[str, Any], dependency: dict[str, Any]) -> None:
+    from sb3_cfp.experiments.grid import RunConfig
+    from sb3_cfp.experiments.store import StatusFile
+
+    config = RunConfig.from_dict(job["config"])
+    status = StatusFile(Path(job["dir"]) / "status.json", config.config_hash, {"run_id": config.run_id})
+    status.start()
+    status.fail(RuntimeError(f"its pretraining {dependency.get('job_id')} failed: {dependency.get('error')}"))
+
+
+# ---------------------------------------------------------------------------------------------------- building
+def make_env(config: Any) -> Any:
+    """The training env of a run: ``gymnasium.make(env_id, **env_kwargs)``.
+
+    :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
+    """
+    import gymnasium as gym
+
+    import sb3_cfp  # noqa: F401  (registers the env ids)
+
+    return gym.make(config.env_id, **config.env_kwargs)
+
+
+def build_model(config: Any, env: Any) -> Any:
+    """A new model of the run's algorithm, seeded with the run's seed.
+
+    :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
+    :param env: its training env
+    """
+    from sb3_cfp import registry
+
+    return registry.algorithm_class(config.algo)("MlpPolicy", env, seed=config.seed, verbose=0, **config.kwargs)
+
+
+def load_kwargs(config: Any) -> dict[str, Any]:
+    """What a run sets on a loaded model: its post-offline settings (checked as the constructor checks them) and
+    its seed.
+
+    :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
+    """
+    from sb3_cfp.common.validation import check_count
+
+    kwargs = config.online_kwargs
+    for name, low in (("warmup_steps", 0), ("learning_starts", 0), ("buffer_size", 1), ("stats_window_size", 1)):
+        if name in kwargs:
+            kwargs[name] = check_count(name, kwargs[name], low)
+    if "warmup_q_loss" in kwargs:
+        kwargs["warmup_q_loss"] = bool(kwargs["warmup_q_loss"])
+    return {**kwargs, "seed": config.seed}
+
+
+def _attach_csv_logger(model: Any, folder: Path, attempt: int) -> None:
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger
+
+    name = "progress.csv" if attempt == 1 else f"progress.attempt{attempt}.csv"
+    model.set_logger(Logger(str(folder), [CSVOutputFormat(str(folder / name))]))
+
+
+def _save_model(model: Any, path: Path) -> None:
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.zip")
+    model.save(tmp)
+    os.replace(tmp, path)
+
+
+def run_offline_phase(model: Any, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
+    """Run what remains of the offline phase, with a checkpoint every ``every`` updates; add its wall time and
+    update count to ``records["compute"]["offline"]``.
+
+    :param model: the model (in its offline phase, or past it: then nothing runs)
+    :param checkpoint_dir: where the checkpoints go
+    :param every: updates between checkpoints
+    :param records: the job's records (stored in each checkpoint)
+    """
+    from sb3_cfp.experiments.checkpoints import save_checkpoint
+
+    compute = records["compute"].setdefault("offline", {"wall_s": 0.0, "updates": 0})
+    if model.phase == "offline":
+        model.ensure_offline_data()  # loading the dataset is not offline compute
+    while model.phase == "offline":
+        start = time.perf_counter()
+        model.pretrain(steps=every - model.offline_updates % every)
+        compute["wall_s"] += time.perf_counter() - start
+        compute["updates"] = int(model.offline_updates)
+        if model.phase == "offline":
+            save_checkpoint(model, checkpoint_dir, extra=records)
+    compute["updates"] = int(model.offline_updates)
+
+
+# ---------------------------------------------------------------------------------------------------- pretrain
+def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
+    """The shared offline phase of a pretraining key (see the module docstring).
+
+    :param job: ``{"job_id", "kind": "pretrain", "dir", "config", "shared_by"}``
+    """
+    import torch as th
+
+    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta, rng_state, write_json
+    from sb3_cfp.experiments.grid import RunConfig
+    from sb3_cfp.experiments.store import StatusFile, is_done
+
+    config = RunConfig.from_dict(job["config"])
+    folder = Path(job["dir"])
+    key_hash = config.pretrain_key
+    if is_done(folder, key_hash) and (folder / "model.zip").is_file():
+        return {"skipped": True}
+    folder.mkdir(parents=True, exist_ok=True)
+    status = StatusFile(
+        folder / "pretrain.json",
+        key_hash,
+        {"pretrain_key": key_hash, "pretrain_config": config.pretrain_config(), "shared_by": job["shared_by"]},
+    )
+    status.start()
+    try:
+        env = make_env(config)
+        checkpoint_dir = folder / "checkpoints"
+        checkpoint = latest_checkpoint(checkpoint_dir)
+        records: dict[str, Any] = {"compute": {}}
+        if checkpoint is not None:
+            records = read_meta(checkpoint)["extra"]
+            model = load_checkpoint(checkpoint, config.algo, env, seed=config.seed)
+            status.note(resumed_from=checkpoint.name)
+        else:
+            model = build_model(config, env)
+        _attach_csv_logger(model, folder, status.attempt)
+        run_offline_phase(model, checkpoint_dir, config.checkpoint_every, records)
+        _save_model(model, folder / "model.zip")
+        th.save(rng_state(), folder / ".rng.pt.tmp")
+        os.replace(folder / ".rng.pt.tmp", folder / "rng.pt")
+        write_json(folder / "compute.json", records["compute"])
+        status.data["compute"] = records["compute"]
+        status.finish()
+        shutil.rmtree(checkpoint_dir, ignore_errors=True)
+        env.close()
+        return {"skipped": False}
+    except BaseException as exc:
+        status.fail(exc)
+        raise
+
+
+# ---------------------------------------------------------------------------------------------------- one run
+class _OnlineHooks:
+    """The SB3 callback of the online phase. At the start of each rollout (after the previous step's transition is
+    stored and its updates are done) at a multiple of ``evaluation.every`` env steps it evaluates, at a multiple of
+    ``checkpoint_every`` it saves a checkpoint (built lazily: this module imports no SB3 at import time)."""
+
+    @staticmethod
+    def make(run: _Run) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class OnlineHooks(BaseCallback):
+            def __init__(self) -> None:
+                super().__init__()
+                self.last_step = int(run.model.num_timesteps)
+
+            def _on_rollout_start(self) -> None:
+                steps = int(self.model.num_timesteps)
+                if steps <= self.last_step:
+                    return
+                self.last_step = steps
+                if steps % run.config.evaluation["every"] == 0:
+                    run.evaluate("online")
+                if steps % run.config.checkpoint_every == 0 and steps < run.config.n_timesteps:
+                    run.checkpoint()
+
+            def _on_step(self) -> bool:
+                return True
+
+        return OnlineHooks()
+
+
+class _Run:
+    """One run in this process (see :func:`run_one`)."""
+
+    def __init__(self, job: dict[str, Any]) -> None:
+        from sb3_cfp.experiments.grid import RunConfig
+
+        self.job = job
+        self.config = RunConfig.from_dict(job["config"])
+        self.folder = Path(job["dir"])
+        self.checkpoint_dir = self.folder / "checkpoints"
+        self.model: Any = None
+        self.evaluator: Any = None
+        self._eval_wall = 0.0
+        self._online_mark = time.perf_counter()
+        self.records = self._new_records()
+
+    def _new_records(self) -> dict[str, Any]:
+        config = self.config
+        pretrained = self.job.get("pretrained_dir")
+        return {
+            "format": EVALUATIONS_FORMAT,
+            "status": "running",
+            "run_id": config.run_id,
+            "algo": config.algo,
+            "paradigm": config.paradigm,
+            "env_id": config.env_id,
+            "seed": config.seed,
+            "setting": config.setting,
+            "setting_label": config.setting_label,
+            "config_hash": config.config_hash,
+            "pretrain_key": config.pretrain_key,
+            "pretrained": None
+            if pretrained is None
+            else {"key": config.pretrain_key, "dir": f"pretrained/{config.pretrain_key}", "shared_by": None},
+            "protocol": {
+                "episodes": config.evaluation["episodes"],
+                "every": config.evaluation["every"],
+                "episode_seed": self.eval_seed,
+                "policy": "stochastic (noise sampled), open-loop chunks",
+                "success": "info['success'] (else info['is_success']) of each episode's last step",
+            },
+            "n_timesteps": config.n_timesteps,
+            "evaluations": [],
+            "compute": {},
+            "resumed_from": [],
+        }
+
+    @property
+    def eval_seed(self) -> int:
+        """Seed of evaluation episode 0 of this run (episode i: + i)."""
+        return int(self.config.evaluation["seed"]) + 1000 * int(self.config.seed)
+
+    # -------------------------------------------------------------------------------------------- records
+    def evaluate(self, phase: str) -> None:
+        model = self.model
+        result = self.evaluator.evaluate(model)
+        compute = self.records["compute"].setdefault("evaluation", {"wall_s": 0.0, "count": 0})
+        compute["wall_s"] += result["wall_s"]
+        compute["count"] += 1
+        self._eval_wall += result["wall_s"]
+        entry = {
+            "phase": phase,
+            "online_steps": int(model.num_timesteps),
+            "offline_updates": int(model.offline_updates),
+            "warmup_updates": int(model.warmup_updates),
+            **{k: v for k, v in result.items() if k != "wall_s"},
+            "eval_wall_s": result["wall_s"],
+        }
+        self.records["evaluations"].append(entry)
+        self._write_records()
+
+    def has_evaluation(self, phase: str) -> bool:
+        return any(e["phase"] == phase for e in self.records["evaluations"])
+
+    def checkpoint(self) -> None:
+        from sb3_cfp.experiments.checkpoints import save_checkpoint
+
+        self._account_online()
+        save_checkpoint(self.model, self.checkpoint_dir, extra=self.records)
+
+    def _write_records(self) -> None:
+        from sb3_cfp.experiments.checkpoints import write_json
+
+        write_json(self.folder / "evaluations.json", self.records)
+
+    def _account_online(self) -> None:
+        """Move the online time since the last call into ``compute.online`` (without evaluation time)."""
+        now = time.perf_counter()
+        online = self.records["compute"].setdefault("online", {"wall_s": 0.0, "updates": 0, "env_steps": 0})
+        online["wall_s"] += max(0.0, now - self._online_mark - self._eval_wall)
+        self._online_mark, self._eval_wall = now, 0.0
+        model = self.model
+        online["updates"] = int(model._n_updates - model.offline_updates - model.warmup_updates)
+        online["env_steps"] = int(model.num_timesteps)
+
+    # -------------------------------------------------------------------------------------------- phases
+    def _start_model(self, env: Any, status: Any) -> None:
+        """Resume from the newest checkpoint, else load the shared pretrained model, else pretrain here."""
+        import torch as th
+
+        from sb3_cfp.experiments.checkpoints import (
+            latest_checkpoint,
+            load_checkpoint,
+            load_model,
+            read_meta,
+            set_rng_state,
+        )
+        from sb3_cfp.experiments.store import read_json
+
+        config = self.config
+        checkpoint = latest_checkpoint(self.checkpoint_dir)
+        pretrained = self.job.get("pretrained_dir")
+        if checkpoint is not None:
+            self.records = read_meta(checkpoint)["extra"]
+            # evaluations written after the checkpoint are redone by the resumed run
+            self.records["resumed_from"].append(checkpoint.name)
+            self.model = load_checkpoint(checkpoint, config.algo, env, **load_kwargs(config))
+            status.note(resumed_from=checkpoint.name)
+            _attach_csv_logger(self.model, self.folder, status.attempt)
+        elif pretrained is not None:
+            folder = Path(pretrained)
+            self.model = load_model(folder / "model.zip", config.algo, env, **load_kwargs(config))
+            set_rng_state(th.load(folder / "rng.pt", weights_only=False))
+            info = read_json(folder / "pretrain.json")
+            self.records["pretrained"]["shared_by"] = info.get("shared_by")
+            self.records["compute"]["offline"] = {
+                **info["compute"]["offline"],
+                "shared_by": info.get("shared_by"),
+                "computed_in": f"pretrained/{config.pretrain_key}",
+            }
+            _attach_csv_logger(self.model, self.folder, status.attempt)
+        else:
+            self.model = build_model(config, env)
+            _attach_csv_logger(self.model, self.folder, status.attempt)
+        if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
+            run_offline_phase(self.model, self.checkpoint_dir, config.checkpoint_every, self.records)
+            self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
+
+    def _warmup(self) -> None:
+        from sb3_cfp.experiments.checkpoints import save_checkpoint
+
+        model, every = self.model, self.config.checkpoint_every
+        compute = self.records["compute"].setdefault("warmup", {"wall_s": 0.0, "updates": 0})
+        model.ensure_offline_data()
+        while model.phase == "warmup":
+            start = time.perf_counter()
+            model.reset_critic_and_warmup(steps=every - model.warmup_updates % every)
+            compute["wall_s"] += time.perf_counter() - start
+            compute["updates"] = int(model.warmup_updates)
+            if model.phase == "warmup":
+                save_checkpoint(model, self.checkpoint_dir, extra=self.records)
+
+    def run(self, status: Any) -> None:
+        from sb3_cfp.experiments.evaluation import Evaluator
+
+        config = self.config
+        env = make_env(config)
+        self._start_model(env, status)
+        model = self.model
+        self.evaluator = Evaluator(config.env_id, config.env_kwargs, config.evaluation["episodes"], self.eval_seed)
+        self._eval_wall = 0.0
+        done_steps = int(model.num_timesteps)
+        self.records["evaluations"] = [e for e in self.records["evaluations"] if e["online_steps"] <= done_steps]
+        if not self.has_evaluation("offline"):
+            self.evaluate("offline")
+        if model.paradigm == "cfp":
+            self._warmup()
+            if not self.has_evaluation("warmup"):
+                self.evaluate("warmup")
+        remaining = config.n_timesteps - done_steps
+        self._online_mark, self._eval_wall = time.perf_counter(), 0.0
+        if remaining > 0:
+            model.learn(
+                remaining,
+                callback=_OnlineHooks.make(self),
+                reset_num_timesteps=done_steps == 0,
+                log_interval=10,
+            )
+        self._account_online()
+        if self.records["evaluations"][-1]["online_steps"] != config.n_timesteps:
+            self.evaluate("online")
+        _save_model(model, self.folder / "model.zip")
+        self.records["status"] = "done"
+        self._write_records()
+        self.evaluator.close()
+        env.close()
+
+
+def run_one(job: dict[str, Any]) -> dict[str, Any]:
+    """One run of the grid (see the module docstring).
+
+    :param job: ``{"job_id", "kind": "run", "dir", "config", "pretrained_dir"}``
+    """
+    from sb3_cfp.experiments.checkpoints import write_json
+    from sb3_cfp.experiments.store import StatusFile, is_done, read_json
+
+    run = _Run(job)
+    config = run.config
+    if is_done(run.folder, config.config_hash):
+        return {"skipped": True}
+    run.folder.mkdir(parents=True, exist_ok=True)
+    config_path = run.folder / "config.json"
+    if config_path.is_file():
+        if read_json(config_path).get("config_hash") != config.config_hash:
+            raise RuntimeError(f"{config_path} belongs to another config; not touching it")
+    else:
+        write_json(
+            config_path,
+            {
+                "config_hash": config.config_hash,
+                "pretrain_key": config.pretrain_key,
+                "reuses_pretrained": job.get("pretrained_dir") is not None,
+                "config": config.to_dict(),
+            },
+        )
+    status = StatusFile(run.folder / "status.json", config.config_hash, {"run_id": config.run_id})
+    status.start()
+    try:
+        run.run(status)
+        status.finish()
+        shutil.rmtree(run.checkpoint_dir, ignore_errors=True)
+        return {"skipped": False}
+    except BaseException as exc:
+        status.fail(exc)
+        raise

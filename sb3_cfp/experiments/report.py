@@ -1,0 +1,850 @@
+"""The report of a results directory: the paper-style table, rliable aggregates, curves and ablation plots.
+
+Every number comes from the runs' ``evaluations.json`` files (only finished runs):
+
+- a run's **offline** score is the success rate of its evaluation at the end of the offline phase, its **online**
+  score that of its last evaluation (after ``n_timesteps`` online steps);
+- a run's **curve** is its success rate against online env steps, starting at online step 0 with the last
+  evaluation before the first online step (after the warm-up for CFP, after the offline phase for O2O);
+- a **method** is an algorithm with one setting (``fql_cfp`` or ``qcfql_cfp [warmup_steps=0]``).
+
+Uncertainty is rliable's (``google-research/rliable``, "Deep Reinforcement Learning at the Edge of the
+Statistical Precipice", arXiv:2108.13264): percentile 95% confidence intervals from a (stratified) bootstrap
+over seeds, with a fixed generator seed, so a report is reproducible:
+
+- per task: the mean over seeds and its bootstrap CI (seeds resampled within each task);
+- across tasks: IQM and mean with stratified-bootstrap CIs, performance profiles, and the probability of
+  improvement of each CFP variant over its O2O sibling;
+- curves: the per-point mean (one task) or IQM (across tasks) with its CI band.
+
+Outputs: ``report.md``, ``per_task.tex``, ``aggregates.tex``, ``report.json`` (every number of the report) and PNGs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_cfp import registry
+
+DEFAULT_REPS = 2000
+"""Bootstrap replications (rliable's default is 50000; 2000 keeps a 28-task report to seconds)."""
+
+DEFAULT_SEED = 0
+PROFILE_TAUS = np.linspace(0.0, 1.0, 51)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """The parts of one finished run's ``evaluations.json`` the report uses.
+
+    :param algo: RL Zoo key
+    :param env_id: task
+    :param seed: seed
+    :param setting_label: ``default`` or the swept values
+    :param offline: success rate at the end of the offline phase
+    :param online: success rate of the last evaluation
+    :param curve: (online steps, success rate) points, starting at online step 0
+    :param compute: the run's ``compute`` record
+    :param pretrain_key: its pretraining key
+    """
+
+    algo: str
+    env_id: str
+    seed: int
+    setting_label: str
+    offline: float
+    online: float
+    curve: tuple[tuple[int, float], ...]
+    compute: dict[str, Any]
+    pretrain_key: str
+
+    @property
+    def method(self) -> str:
+        """The algorithm, plus the setting unless it is ``default``."""
+        return method_name(self.algo, self.setting_label)
+
+
+def method_name(algo: str, setting_label: str) -> str:
+    """``algo`` or ``algo [setting]``.
+
+    :param algo: RL Zoo key
+    :param setting_label: the setting label
+    """
+    return algo if setting_label == "default" else f"{algo} [{setting_label}]"
+
+
+def display_name(algo: str) -> str:
+    """How the paper names a variant: ``FQL-O2O``, ``QCFQL-nstep-CFP``.
+
+    :param algo: RL Zoo key
+    """
+    variant = registry.entry(algo)
+    return f"{variant.title}-{variant.paradigm.upper()}"
+
+
+def curve_points(evaluations: Sequence[dict[str, Any]]) -> tuple[tuple[int, float], ...]:
+    """The curve of a run: per online step, the last evaluation made there (see the module docstring).
+
+    :param evaluations: the run's evaluations, in the order made
+    """
+    points: dict[int, float] = {}
+    for entry in evaluations:
+        points[int(entry["online_steps"])] = float(entry["success_rate"])
+    return tuple(sorted(points.items()))
+
+
+def read_run(path: str | Path) -> RunRecord:
+    """Read one ``evaluations.json``.
+
+    :param path: the file
+    :raises ValueError: if the run is not finished or has no offline evaluation
+    """
+    data = json.loads(Path(path).read_text())
+    if data.get("status") != "done":
+        raise ValueError(f"{path}: the run is not finished (status {data.get('status')!r})")
+    evaluations = data["evaluations"]
+    offline = [e for e in evaluations if e["phase"] == "offline"]
+    if not offline:
+        raise ValueError(f"{path}: no evaluation at the end of the offline phase")
+    return RunRecord(
+        algo=data["algo"],
+        env_id=data["env_id"],
+        seed=int(data["seed"]),
+        setting_label=data["setting_label"],
+        offline=float(offline[-1]["success_rate"]),
+        online=float(evaluations[-1]["success_rate"]),
+        curve=curve_points(evaluations),
+        compute=data.get("compute", {}),
+        pretrain_key=data.get("pretrain_key", ""),
+    )
+
+
+@dataclasses.dataclass
+class Results:
+    """The finished runs of a results directory, and what is missing.
+
+    :param name: the grid's name
+    :param runs: finished runs
+    :param missing: run ids of the grid without a finished record, with the reason
+    """
+
+    name: str
+    runs: list[RunRecord]
+    missing: dict[str, str]
+
+    def methods(self) -> list[str]:
+        """Methods in a stable order: family order of the registry, O2O before CFP, then setting."""
+        order = {key: i for i, key in enumerate(_table_order())}
+        pairs = sorted({(r.algo, r.setting_label) for r in self.runs}, key=lambda p: (order[p[0]], p[1]))
+        return [method_name(a, s) for a, s in pairs]
+
+    def tasks(self) -> list[str]:
+        """Tasks in grid order."""
+        seen: dict[str, None] = {}
+        for run in self.runs:
+            seen.setdefault(run.env_id, None)
+        return list(seen)
+
+    def select(self, method: str, task: str) -> list[RunRecord]:
+        """The runs of one method on one task, by seed.
+
+        :param method: a method name
+        :param task: an env id
+        """
+        return sorted((r for r in self.runs if r.method == method and r.env_id == task), key=lambda r: r.seed)
+
+
+def _table_order() -> list[str]:
+    """Algorithm keys in the paper's table order: QC, FQL, QCFQL-nstep, QCFQL; O2O then CFP."""
+    families = ("qc", "fql", "qcfql_nstep", "qcfql")
+    return [registry.sibling(f, p).key for f in families for p in registry.PARADIGMS]
+
+
+def load_results(results_dir: str | Path) -> Results:
+    """Read every finished run of a results directory.
+
+    :param results_dir: a directory written by :func:`sb3_cfp.experiments.run_grid`
+    :raises FileNotFoundError: if it holds no ``grid.json``
+    """
+    root = Path(results_dir)
+    manifest_path = root / "grid.json"
+    if not manifest_path.is_file():
+        raise FileNotFoundError(f"{str(root)!r} is not a results directory (no grid.json)")
+    manifest = json.loads(manifest_path.read_text())
+    runs, missing = [], {}
+    for entry in manifest["runs"]:
+        folder = root / "runs" / entry["run_id"]
+        path = folder / "evaluations.json"
+        status_path = folder / "status.json"
+        status = json.loads(status_path.read_text()) if status_path.is_file() else {}
+        if status.get("status") != "done" or status.get("config_hash") != entry["config_hash"]:
+            missing[entry["run_id"]] = status.get("error") or status.get("status", "not started")
+            continue
+        runs.append(read_run(path))
+    return Results(manifest.get("name", root.name), runs, missing)
+
+
+# -------------------------------------------------------------------------------------------------- statistics
+def _random_state(seed: int) -> np.random.RandomState:
+    return np.random.RandomState(seed)
+
+
+def interval(
+    scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], reps: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """rliable's point estimate and percentile 95% CI of ``func`` over a (runs x tasks [x points]) matrix.
+
+    :param scores: the scores
+    :param func: aggregate returning a 1-D array
+    :param reps: bootstrap replications
+    :param seed: generator seed
+    :return: point (k,), CI (2, k)
+    """
+    from rliable import library as rly
+
+    with warnings.catch_warnings():  # arch's notice about its random_state argument, which rliable passes
+        warnings.simplefilter("ignore", FutureWarning)
+        point, ci = rly.get_interval_estimates(
+            {"m": scores}, func, reps=reps, random_state=_random_state(seed), method="percentile"
+        )
+    return np.asarray(point["m"], dtype=float), np.asarray(ci["m"], dtype=float)
+
+
+def _aggregate_func(x: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+
+def _per_point(aggregate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda x: np.array([aggregate(x[..., i]) for i in range(x.shape[-1])])
+
+
+# -------------------------------------------------------------------------------------------------- analysis
+def score_matrix(results: Results, method: str, tasks: Sequence[str], field: str) -> np.ndarray:
+    """(seeds x tasks) scores of a method; seeds in ascending order.
+
+    :param results: the results
+    :param method: a method name
+    :param tasks: tasks, each with the same seeds for this method
+    :param field: 'offline' or 'online'
+    """
+    columns = [[getattr(r, field) for r in results.select(method, task)] for task in tasks]
+    return np.asarray(columns, dtype=float).T
+
+
+def complete_tasks(results: Results, methods: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Tasks where every method has runs for the same, complete set of seeds; and the tasks left out.
+
+    :param results: the results
+    :param methods: the methods to compare
+    """
+    all_seeds = sorted({r.seed for r in results.runs})
+    keep, dropped = [], []
+    for task in results.tasks():
+        ok = all([r.seed for r in results.select(m, task)] == all_seeds for m in methods)
+        (keep if ok else dropped).append(task)
+    return keep, dropped
+
+
+def common_curve(runs: Sequence[RunRecord]) -> tuple[np.ndarray, np.ndarray]:
+    """The online steps every run evaluated at, and the (runs x steps) success rates there.
+
+    :param runs: runs of one method
+    """
+    steps = sorted(set.intersection(*(set(s for s, _ in r.curve) for r in runs)))
+    values = np.asarray([[dict(r.curve)[s] for s in steps] for r in runs], dtype=float)
+    return np.asarray(steps), values
+
+
+def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> dict[str, Any]:
+    """Every number of the report (the content of ``report.json``).
+
+    :param results: the results
+    :param reps: bootstrap replications
+    :param seed: bootstrap generator seed (each estimate uses a fresh generator with this seed)
+    """
+    from rliable import metrics
+
+    methods, tasks = results.methods(), results.tasks()
+    per_task: dict[str, dict[str, Any]] = {task: {} for task in tasks}
+    curves: dict[str, dict[str, Any]] = {task: {} for task in tasks}
+    for method in methods:
+        # one bootstrap per group of tasks with the same seeds and evaluation steps: resampling seeds within each
+        # task (rliable's stratified bootstrap) gives every task's CI of offline / online / curve means at once
+        groups: dict[tuple, list[str]] = {}
+        for task in tasks:
+            runs = results.select(method, task)
+            if runs:
+                steps, _ = common_curve(runs)
+                groups.setdefault((tuple(r.seed for r in runs), tuple(steps.tolist())), []).append(task)
+        for (seeds, steps), group in groups.items():
+            cube = np.stack(
+                [
+                    np.concatenate(
+                        [
+                            np.asarray([[r.offline, r.online] for r in results.select(method, task)]),
+                            common_curve(results.select(method, task))[1],
+                        ],
+                        axis=1,
+                    )
+                    for task in group
+                ],
+                axis=1,
+            )  # (seeds, tasks, 2 + steps)
+            point, ci = interval(cube, lambda x: x.mean(axis=0).ravel(), reps, seed)
+            point, low, high = (v.reshape(len(group), -1) for v in (point, ci[0], ci[1]))
+            for i, task in enumerate(group):
+                per_task[task][method] = {
+                    "seeds": list(seeds),
+                    "offline": {"mean": float(point[i, 0]), "ci": [float(low[i, 0]), float(high[i, 0])]},
+                    "online": {"mean": float(point[i, 1]), "ci": [float(low[i, 1]), float(high[i, 1])]},
+                }
+                curves[task][method] = {
+                    "steps": list(steps),
+                    "mean": point[i, 2:].tolist(),
+                    "ci_low": low[i, 2:].tolist(),
+                    "ci_high": high[i, 2:].tolist(),
+                }
+    kept, dropped = complete_tasks(results, methods)
+    aggregates: dict[str, Any] = {}
+    aggregate_curves: dict[str, Any] = {}
+    profiles: dict[str, Any] = {}
+    improvement: dict[str, Any] = {}
+    if kept:
+        for method in methods:
+            aggregates[method] = {}
+            for field in ("offline", "online"):
+                point, ci = interval(score_matrix(results, method, kept, field), _aggregate_func, reps, seed)
+                aggregates[method][field] = {
+                    "iqm": {"point": float(point[0]), "ci": [float(ci[0, 0]), float(ci[1, 0])]},
+                    "mean": {"point": float(point[1]), "ci": [float(ci[0, 1]), float(ci[1, 1])]},
+                }
+            stacked = [common_curve(results.select(method, task)) for task in kept]
+            steps = sorted(set.intersection(*(set(s.tolist()) for s, _ in stacked)))
+            cube = np.stack(
+                [np.stack([values[:, list(s).index(step)] for step in steps], axis=-1) for s, values in stacked],
+                axis=1,
+            )  # (seeds, tasks, steps)
+            point, ci = interval(cube, _per_point(metrics.aggregate_iqm), reps, seed)
+            aggregate_curves[method] = {
+                "steps": list(steps),
+                "iqm": point.tolist(),
+                "ci_low": ci[0].tolist(),
+                "ci_high": ci[1].tolist(),
+            }
+        profiles = _profiles(results, methods, kept, reps, seed)
+        improvement = _improvement(results, methods, kept, reps, seed)
+    return {
+        "grid": results.name,
+        "methods": methods,
+        "tasks": tasks,
+        "seeds": sorted({r.seed for r in results.runs}),
+        "bootstrap": {"reps": reps, "seed": seed, "method": "percentile", "confidence": 0.95},
+        "per_task": per_task,
+        "curves": curves,
+        "aggregate_tasks": kept,
+        "aggregate_tasks_dropped": dropped,
+        "aggregates": aggregates,
+        "aggregate_curves": aggregate_curves,
+        "performance_profiles": profiles,
+        "probability_of_improvement": improvement,
+        "compute": _compute(results, methods),
+        "missing_runs": results.missing,
+    }
+
+
+def _profiles(results: Results, methods: Sequence[str], tasks: Sequence[str], reps: int, seed: int) -> dict:
+    from rliable import library as rly
+
+    from sb3_cfp.experiments.evaluation import isolated_rng
+
+    scores = {m: score_matrix(results, m, tasks, "online") for m in methods}
+    with isolated_rng(seed):  # create_performance_profile takes no generator: seed numpy's for its bootstrap
+        profile, ci = rly.create_performance_profile(scores, PROFILE_TAUS, reps=reps)
+    return {
+        "taus": PROFILE_TAUS.tolist(),
+        "profiles": {m: np.asarray(profile[m]).tolist() for m in methods},
+        "ci_low": {m: np.asarray(ci[m])[0].tolist() for m in methods},
+        "ci_high": {m: np.asarray(ci[m])[1].tolist() for m in methods},
+    }
+
+
+def cfp_pairs(methods: Sequence[str]) -> list[tuple[str, str]]:
+    """(CFP method, its O2O sibling with the same setting) for every pair present.
+
+    :param methods: method names
+    """
+    pairs = []
+    for method in methods:
+        algo, _, rest = method.partition(" ")
+        if registry.entry(algo).paradigm != "cfp":
+            continue
+        sibling = registry.sibling(algo, "o2o").key
+        candidate = f"{sibling} {rest}".strip() if rest else sibling
+        if candidate in methods:
+            pairs.append((method, candidate))
+        elif sibling in methods:  # an ablation setting of CFP against the plain O2O baseline
+            pairs.append((method, sibling))
+    return pairs
+
+
+def _improvement(results: Results, methods: Sequence[str], tasks: Sequence[str], reps: int, seed: int) -> dict:
+    from rliable import library as rly
+    from rliable import metrics
+
+    out = {}
+    for cfp, o2o in cfp_pairs(methods):
+        x = score_matrix(results, cfp, tasks, "online")
+        y = score_matrix(results, o2o, tasks, "online")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            point, ci = rly.get_interval_estimates(
+                {"p": (x, y)}, metrics.probability_of_improvement, reps=reps, random_state=_random_state(seed)
+            )
+        out[f"{cfp} > {o2o}"] = {"point": float(point["p"]), "ci": [float(ci["p"][0]), float(ci["p"][1])]}
+    return out
+
+
+def _compute(results: Results, methods: Sequence[str]) -> dict[str, Any]:
+    """Wall time and updates per method and per paradigm; a shared offline phase counts once in each total."""
+
+    def totals(runs: Sequence[RunRecord]) -> dict[str, Any]:
+        seen: set[str] = set()
+        out = dict.fromkeys(("offline_wall_s", "offline_updates", "warmup_wall_s", "warmup_updates"), 0.0)
+        out.update(online_wall_s=0.0, online_updates=0.0, evaluation_wall_s=0.0)
+        for run in runs:
+            compute = run.compute
+            offline = compute.get("offline", {})
+            if offline.get("computed_in") == "this run" or run.pretrain_key not in seen:
+                seen.add(run.pretrain_key)
+                out["offline_wall_s"] += offline.get("wall_s", 0.0)
+                out["offline_updates"] += offline.get("updates", 0)
+            for phase in ("warmup", "online"):
+                out[f"{phase}_wall_s"] += compute.get(phase, {}).get("wall_s", 0.0)
+                out[f"{phase}_updates"] += compute.get(phase, {}).get("updates", 0)
+            out["evaluation_wall_s"] += compute.get("evaluation", {}).get("wall_s", 0.0)
+        return {"runs": len(runs), "offline_phases": len(seen), **out}
+
+    per_method = {m: totals([r for r in results.runs if r.method == m]) for m in methods}
+    per_paradigm = {
+        p: totals([r for r in results.runs if registry.entry(r.algo).paradigm == p])
+        for p in registry.PARADIGMS
+        if any(registry.entry(r.algo).paradigm == p for r in results.runs)
+    }
+    return {"methods": per_method, "paradigms": per_paradigm}
+
+
+# -------------------------------------------------------------------------------------------------- tables
+def _pct(value: float) -> str:
+    return f"{100 * value:.1f}"
+
+
+def _cell(entry: dict[str, Any], latex: bool = False) -> str:
+    off, on = entry["offline"], entry["online"]
+    if latex:
+        fmt = lambda s: f"{_pct(s['mean'])}\\,{{\\scriptsize[{_pct(s['ci'][0])}, {_pct(s['ci'][1])}]}}"  # noqa: E731
+        return f"{fmt(off)} $\\rightarrow$ {fmt(on)}"
+    fmt = lambda s: f"{_pct(s['mean'])} [{_pct(s['ci'][0])}, {_pct(s['ci'][1])}]"  # noqa: E731
+    return f"{fmt(off)} → {fmt(on)}"
+
+
+def significance(cfp: dict[str, Any], o2o: dict[str, Any]) -> str:
+    """'better' / 'worse' when the 95% CIs of the final success of CFP and O2O do not overlap, else ''.
+
+    :param cfp: the CFP entry of a task
+    :param o2o: the O2O entry of the same task
+    """
+    if cfp["online"]["ci"][0] > o2o["online"]["ci"][1]:
+        return "better"
+    if cfp["online"]["ci"][1] < o2o["online"]["ci"][0]:
+        return "worse"
+    return ""
+
+
+def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
+    """The paper-style table: one row per task, one column per method, ``offline → online`` success (%).
+
+    A CFP cell is marked ▲ (LaTeX: bold) when its final-success CI lies above its O2O sibling's and ▼ (italic)
+    when below.
+
+    :param report: the result of :func:`analyse`
+    :param latex: LaTeX instead of markdown
+    """
+    methods = report["methods"]
+    pairs = dict(cfp_pairs(methods))
+    header = ["Task", *[_method_header(m) for m in methods]]
+    rows = []
+    for task in report["tasks"]:
+        cells = [task]
+        for method in methods:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                cells.append("--")
+                continue
+            text = _cell(entry, latex)
+            mark = ""
+            if method in pairs and pairs[method] in report["per_task"][task]:
+                mark = significance(entry, report["per_task"][task][pairs[method]])
+            if latex:
+                text = f"\\textbf{{{text}}}" if mark == "better" else f"\\textit{{{text}}}" if mark == "worse" else text
+            else:
+                text += " ▲" if mark == "better" else " ▼" if mark == "worse" else ""
+            cells.append(text)
+        rows.append(cells)
+    if latex:
+        lines = [
+            "\\begin{tabular}{l" + "c" * len(methods) + "}",
+            "\\toprule",
+            " & ".join(_latex_escape(h) for h in header) + " \\\\",
+            "\\midrule",
+            *[" & ".join([_latex_escape(r[0]), *r[1:]]) + " \\\\" for r in rows],
+            "\\bottomrule",
+            "\\end{tabular}",
+        ]
+        return "\n".join(lines) + "\n"
+    return _markdown(header, rows)
+
+
+def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
+    """IQM and mean (%) with 95% CIs per method, after the offline phase and after online fine-tuning.
+
+    :param report: the result of :func:`analyse`
+    :param latex: LaTeX instead of markdown
+    """
+    header = ["Method", "IQM offline", "IQM online", "Mean offline", "Mean online"]
+    rows = []
+    for method, entry in report["aggregates"].items():
+        cells = [_method_header(method)]
+        for metric in ("iqm", "mean"):
+            for field in ("offline", "online"):
+                value = entry[field][metric]
+                cells.append(f"{_pct(value['point'])} [{_pct(value['ci'][0])}, {_pct(value['ci'][1])}]")
+        rows.append([cells[0], cells[1], cells[3], cells[2], cells[4]])
+    if latex:
+        lines = [
+            "\\begin{tabular}{lcccc}",
+            "\\toprule",
+            " & ".join(header) + " \\\\",
+            "\\midrule",
+            *[" & ".join([_latex_escape(r[0]), *r[1:]]) + " \\\\" for r in rows],
+            "\\bottomrule",
+            "\\end{tabular}",
+        ]
+        return "\n".join(lines) + "\n"
+    return _markdown(header, rows)
+
+
+def _method_header(method: str) -> str:
+    algo, _, rest = method.partition(" ")
+    return f"{display_name(algo)} {rest}".strip()
+
+
+def _latex_escape(text: str) -> str:
+    return text.replace("_", "\\_").replace("&", "\\&").replace("%", "\\%")
+
+
+def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+# -------------------------------------------------------------------------------------------------- plots
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
+    """Success vs online steps per task (mean over seeds, 95% CI band), one panel per task.
+
+    :param report: the result of :func:`analyse`
+    :param path: the PNG file
+    :param dpi: resolution
+    """
+    from rliable import plot_utils
+
+    plt = _pyplot()
+    tasks = report["tasks"]
+    cols = min(4, len(tasks))
+    rows = math.ceil(len(tasks) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    for ax, task in zip(axes.flat, tasks):
+        methods = list(report["curves"][task])
+        for method in methods:
+            c = report["curves"][task][method]
+            plot_utils.plot_sample_efficiency_curve(
+                np.asarray(c["steps"]),
+                {method: np.asarray(c["mean"])},
+                {method: np.asarray([c["ci_low"], c["ci_high"]])},
+                algorithms=[method],
+                colors=_colors(report["methods"]),
+                ax=ax,
+                xlabel="online env steps",
+                ylabel="success rate",
+                labelsize="small",
+                ticklabelsize="small",
+            )
+        ax.set_title(task, fontsize="small")
+        ax.set_ylim(-0.02, 1.02)
+    for ax in list(axes.flat)[len(tasks) :]:
+        ax.axis("off")
+    _legend(fig, report["methods"])
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[str] | None = None, dpi: int = 80):
+    """IQM success across tasks vs online steps, with stratified-bootstrap 95% CI bands.
+
+    :param report: the result of :func:`analyse`
+    :param path: the PNG file
+    :param methods: which methods (default: all)
+    :param dpi: resolution
+    """
+    from rliable import plot_utils
+
+    plt = _pyplot()
+    methods = list(methods or report["aggregate_curves"])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for method in methods:
+        c = report["aggregate_curves"][method]
+        plot_utils.plot_sample_efficiency_curve(
+            np.asarray(c["steps"]),
+            {method: np.asarray(c["iqm"])},
+            {method: np.asarray([c["ci_low"], c["ci_high"]])},
+            algorithms=[method],
+            colors=_colors(report["methods"]),
+            ax=ax,
+            xlabel="online env steps",
+            ylabel=f"IQM success ({len(report['aggregate_tasks'])} tasks)",
+            labelsize="medium",
+            ticklabelsize="small",
+        )
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend([_method_header(m) for m in methods], fontsize="small", loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def plot_profiles(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
+    """rliable performance profiles of the final success rate.
+
+    :param report: the result of :func:`analyse`
+    :param path: the PNG file
+    :param dpi: resolution
+    """
+    from rliable import plot_utils
+
+    plt = _pyplot()
+    data = report["performance_profiles"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    methods = list(data["profiles"])
+    plot_utils.plot_performance_profiles(
+        {m: np.asarray(data["profiles"][m]) for m in methods},
+        np.asarray(data["taus"]),
+        performance_profile_cis={m: np.asarray([data["ci_low"][m], data["ci_high"][m]]) for m in methods},
+        colors=_colors(report["methods"]),
+        xlabel=r"final success rate $\tau$",
+        ax=ax,
+    )
+    ax.legend([_method_header(m) for m in methods], fontsize="small", loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) -> None:
+    """One algorithm's settings: IQM curves across tasks (left) and final IQM with 95% CI per setting (right).
+
+    :param report: the result of :func:`analyse`
+    :param algo: the algorithm whose settings are compared
+    :param path: the PNG file
+    :param dpi: resolution
+    """
+    from rliable import plot_utils
+
+    plt = _pyplot()
+    methods = [m for m in report["aggregate_curves"] if m.partition(" ")[0] == algo]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
+    colors = _colors(methods)
+    for method in methods:
+        c = report["aggregate_curves"][method]
+        plot_utils.plot_sample_efficiency_curve(
+            np.asarray(c["steps"]),
+            {method: np.asarray(c["iqm"])},
+            {method: np.asarray([c["ci_low"], c["ci_high"]])},
+            algorithms=[method],
+            colors=colors,
+            ax=left,
+            xlabel="online env steps",
+            ylabel="IQM success",
+            labelsize="medium",
+            ticklabelsize="small",
+        )
+    left.set_ylim(-0.02, 1.02)
+    left.legend([m.partition(" ")[2] or "default" for m in methods], fontsize="small")
+    points = [report["aggregates"][m]["online"]["iqm"] for m in methods]
+    y = np.arange(len(methods))
+    centre = np.array([p["point"] for p in points])
+    low = centre - np.array([p["ci"][0] for p in points])
+    high = np.array([p["ci"][1] for p in points]) - centre
+    right.barh(y, centre, xerr=[low, high], color=[colors[m] for m in methods], alpha=0.8, capsize=3)
+    right.set_yticks(y, [m.partition(" ")[2] or "default" for m in methods], fontsize="small")
+    right.set_xlim(0, 1.02)
+    right.set_xlabel("final IQM success (95% CI)")
+    fig.suptitle(display_name(algo))
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def _colors(methods: Sequence[str]) -> dict[str, Any]:
+    import seaborn as sns
+
+    palette = sns.color_palette("colorblind", max(len(methods), 1))
+    return {m: palette[i % len(palette)] for i, m in enumerate(methods)}
+
+
+def _legend(fig: Any, methods: Sequence[str]) -> None:
+    from matplotlib.lines import Line2D
+
+    colors = _colors(methods)
+    handles = [Line2D([0], [0], color=colors[m], lw=2) for m in methods]
+    fig.legend(handles, [_method_header(m) for m in methods], loc="upper center", ncol=min(4, len(methods)))
+
+
+def ablation_algorithms(report: dict[str, Any]) -> list[str]:
+    """Algorithms with more than one setting in the report.
+
+    :param report: the result of :func:`analyse`
+    """
+    counts: dict[str, int] = {}
+    for method in report["aggregate_curves"]:
+        algo = method.partition(" ")[0]
+        counts[algo] = counts.get(algo, 0) + 1
+    return [a for a, n in counts.items() if n > 1]
+
+
+# -------------------------------------------------------------------------------------------------- writing
+def write_report(
+    results_dir: str | Path, out: str | Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED, dpi: int = 80
+) -> dict[str, Any]:
+    """Write the report of a results directory into ``out`` (created; existing report files are replaced).
+
+    :param results_dir: the results directory
+    :param out: the report directory
+    :param reps: bootstrap replications
+    :param seed: bootstrap generator seed
+    :param dpi: resolution of the PNGs
+    :return: the numbers (also written to ``report.json``)
+    :raises ValueError: when the directory has no finished run
+    """
+    results = load_results(results_dir)
+    if not results.runs:
+        raise ValueError(f"{str(results_dir)!r} has no finished run to report ({len(results.missing)} unfinished)")
+    report = analyse(results, reps=reps, seed=seed)
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+    (folder / "per_task.tex").write_text(per_task_table(report, latex=True))
+    figures = {"curves_per_task.png": "Success rate vs online steps, per task (mean over seeds, 95% CI)"}
+    plot_curves(report, folder / "curves_per_task.png", dpi)
+    if report["aggregates"]:
+        (folder / "aggregates.tex").write_text(aggregates_table(report, latex=True))
+        if len(report["aggregate_tasks"]) > 1:
+            plot_aggregate_curves(report, folder / "curves_aggregate.png", dpi=dpi)
+            figures["curves_aggregate.png"] = "IQM success across tasks vs online steps (stratified bootstrap CI)"
+            plot_profiles(report, folder / "performance_profile.png", dpi)
+            figures["performance_profile.png"] = "Performance profiles of the final success rate"
+        for algo in ablation_algorithms(report):
+            name = f"ablation_{algo}.png"
+            plot_ablation(report, algo, folder / name, dpi)
+            figures[name] = f"{display_name(algo)}: settings compared (IQM across tasks)"
+    (folder / "report.md").write_text(_markdown_report(report, figures))
+    return report
+
+
+def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
+    boot = report["bootstrap"]
+    lines = [
+        f"# Report: {report['grid']}",
+        "",
+        f"{len(report['tasks'])} tasks, {len(report['methods'])} methods, seeds {report['seeds']}. Success rates in %; "
+        f"brackets: 95% percentile bootstrap CIs over seeds (rliable, {boot['reps']} replications, seed "
+        f"{boot['seed']}).",
+        "",
+        "## Success after offline pretraining → after online fine-tuning, per task",
+        "",
+        "▲ / ▼: the CFP variant's final-success CI lies entirely above / below that of its O2O sibling.",
+        "",
+        per_task_table(report),
+    ]
+    if report["aggregates"]:
+        lines += [
+            f"## Aggregates over {len(report['aggregate_tasks'])} tasks (rliable: stratified bootstrap over seeds)",
+            "",
+            aggregates_table(report),
+        ]
+        if report["aggregate_tasks_dropped"]:
+            lines += [f"Left out (incomplete seeds): {', '.join(report['aggregate_tasks_dropped'])}.", ""]
+        if report["probability_of_improvement"]:
+            lines += [
+                "### Probability of improvement (final success)",
+                "",
+                "| Comparison | P(X > Y) [95% CI] |",
+                "|---|---|",
+            ]
+            for name, value in report["probability_of_improvement"].items():
+                x, _, y = name.partition(" > ")
+                lines.append(
+                    f"| {_method_header(x)} > {_method_header(y)} | {value['point']:.2f} "
+                    f"[{value['ci'][0]:.2f}, {value['ci'][1]:.2f}] |"
+                )
+            lines.append("")
+    lines += [
+        "## Compute",
+        "",
+        "Wall time (s) and updates summed over the runs of each method; a shared offline phase counts once.",
+        "",
+    ]
+    header = ["", "runs", "offline phases", "offline s", "offline updates", "warm-up s", "warm-up updates", "online s"]
+
+    def row(name: str, c: dict[str, Any]) -> list[str]:
+        return [
+            name,
+            str(c["runs"]),
+            str(c["offline_phases"]),
+            f"{c['offline_wall_s']:.1f}",
+            str(int(c["offline_updates"])),
+            f"{c['warmup_wall_s']:.1f}",
+            str(int(c["warmup_updates"])),
+            f"{c['online_wall_s']:.1f}",
+        ]
+
+    compute = report["compute"]
+    rows = [row(_method_header(m), c) for m, c in compute["methods"].items()]
+    rows += [row(f"all {p.upper()} runs", c) for p, c in compute["paradigms"].items()]
+    lines += [_markdown(header, rows), "## Figures", ""]
+    for name, caption in figures.items():
+        lines += [f"**{caption}**", "", f"![{caption}]({name})", ""]
+    if report["missing_runs"]:
+        lines += ["## Runs not included", ""]
+        lines += [f"- `{run}`: {reason}" for run, reason in sorted(report["missing_runs"].items())]
+        lines.append("")
+    return "\n".join(lines)

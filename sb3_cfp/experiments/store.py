@@ -1,0 +1,263 @@
+"""The results directory of a grid: where each file lives, and the rules that keep its contents safe.
+
+::
+
+    RESULTS_DIR/
+      grid.yml                     the grid as given (written once)
+      grid.json                    the expanded grid: name, grid hash, every run's id, config hash, pretraining key
+      progress.json                the grid's progress (updated while it runs)
+      pretrained/<key>/            one shared offline phase (see docs/experiments.md)
+        model.zip, rng.pt          the model at the end of its offline phase, and the generator states then
+        pretrain.json              its config, status, wall time, updates, attempts
+        progress*.csv              the offline phase's logs (one file per attempt)
+        checkpoints/               while it runs
+      runs/<algo>/<env_id>/<setting>/seed<k>/
+        config.json                the run's full config, its hash and pretraining key
+        status.json                running / done / failed, with every attempt (start, end, error, traceback)
+        evaluations.json           the evaluation record (:mod:`sb3_cfp.experiments.records`)
+        progress*.csv              the run's logs (warm-up and online; one file per attempt)
+        model.zip                  the final model
+        checkpoints/               the newest checkpoint while it runs
+
+Rules: a results directory belongs to one grid (:func:`claim`): another grid is refused. A file that records a
+finished result is never rewritten; every JSON file is written atomically.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import socket
+import time
+import traceback
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_cfp.experiments.checkpoints import write_json
+from sb3_cfp.experiments.grid import Grid, GridError, RunConfig
+
+RESULTS_FORMAT = "sb3_cfp.experiments/results/1"
+
+
+class ResultsDirError(GridError):
+    """A results directory that cannot take this grid."""
+
+
+def run_dir(root: str | Path, run: RunConfig) -> Path:
+    """``runs/<algo>/<env_id>/<setting>/seed<k>`` under ``root``.
+
+    :param root: the results directory
+    :param run: the run
+    """
+    return Path(root) / "runs" / run.run_id
+
+
+def pretrain_dir(root: str | Path, key: str) -> Path:
+    """``pretrained/<key>`` under ``root``.
+
+    :param root: the results directory
+    :param key: a pretraining key
+    """
+    return Path(root) / "pretrained" / key
+
+
+def read_json(path: str | Path) -> Any:
+    """Parse a JSON file.
+
+    :param path: the file
+    """
+    return json.loads(Path(path).read_text())
+
+
+def grid_manifest(grid: Grid) -> dict[str, Any]:
+    """The content of ``grid.json``.
+
+    :param grid: the grid
+    """
+    return {
+        "format": RESULTS_FORMAT,
+        "name": grid.name,
+        "grid_hash": grid.grid_hash,
+        "reuse_pretrained": grid.reuse_pretrained,
+        "runs": [{"run_id": r.run_id, "config_hash": r.config_hash, "pretrain_key": r.pretrain_key} for r in grid.runs],
+    }
+
+
+def claim(root: str | Path, grid: Grid) -> Path:
+    """Make ``root`` the results directory of ``grid``, or check that it already is.
+
+    :param root: the results directory (created if needed)
+    :param grid: the grid
+    :raises ResultsDirError: when ``root`` holds another grid's results, or files that are not a grid's results
+    """
+    folder = Path(root)
+    manifest_path = folder / "grid.json"
+    if folder.exists() and not folder.is_dir():
+        raise ResultsDirError(f"results path {str(folder)!r} exists and is not a directory")
+    if manifest_path.is_file():
+        existing = read_json(manifest_path)
+        if existing.get("grid_hash") != grid.grid_hash:
+            mine = {r.run_id: r.config_hash for r in grid.runs}
+            theirs = {r["run_id"]: r["config_hash"] for r in existing.get("runs", [])}
+            only_new = sorted(set(mine) - set(theirs))
+            only_old = sorted(set(theirs) - set(mine))
+            changed = sorted(k for k in set(mine) & set(theirs) if mine[k] != theirs[k])
+            detail = "; ".join(
+                part
+                for part in (
+                    f"{len(only_new)} runs not in it (e.g. {only_new[0]})" if only_new else "",
+                    f"{len(only_old)} of its runs not in this grid (e.g. {only_old[0]})" if only_old else "",
+                    f"{len(changed)} runs with a different config (e.g. {changed[0]})" if changed else "",
+                    "a different reuse_pretrained" if existing.get("reuse_pretrained") != grid.reuse_pretrained else "",
+                )
+                if part
+            )
+            raise ResultsDirError(
+                f"results directory {str(folder)!r} holds the results of another grid "
+                f"({existing.get('name')!r}, hash {str(existing.get('grid_hash'))[:12]}): {detail}. "
+                "Nothing was changed; use another --out directory"
+            )
+        return folder
+    if folder.is_dir() and any(folder.iterdir()):
+        raise ResultsDirError(
+            f"results directory {str(folder)!r} is not empty and holds no grid.json: refusing to write into it"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "grid.yml").write_text(yaml.safe_dump(grid.spec, sort_keys=False))
+    write_json(manifest_path, grid_manifest(grid))
+    return folder
+
+
+@contextlib.contextmanager
+def driver_lock(root: str | Path) -> Iterator[None]:
+    """Hold an exclusive lock on the results directory while a grid runs (one driver per directory).
+
+    :param root: the results directory
+    :raises ResultsDirError: when another process holds it
+    """
+    path = Path(root) / ".lock"
+    with open(path, "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            raise ResultsDirError(
+                f"another process is running a grid in {str(root)!r} ({handle.read().strip() or 'unknown pid'})"
+            ) from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+# ---------------------------------------------------------------------------------------------- status records
+def read_status(folder: str | Path) -> dict[str, Any] | None:
+    """``status.json`` of a run folder (``pretrain.json`` of a pretraining folder), or None.
+
+    :param folder: the folder
+    """
+    for name in ("status.json", "pretrain.json"):
+        path = Path(folder) / name
+        if path.is_file():
+            return read_json(path)
+    return None
+
+
+def is_done(folder: str | Path, config_hash: str) -> bool:
+    """Whether the run (or pretraining) in ``folder`` finished with this config hash.
+
+    :param folder: a run or pretraining folder
+    :param config_hash: the expected hash
+    """
+    status = read_status(folder)
+    return bool(status and status.get("status") == "done" and status.get("config_hash") == config_hash)
+
+
+class StatusFile:
+    """The status record of one job, with one entry per attempt (nothing of an earlier attempt is dropped).
+
+    :param path: ``status.json`` or ``pretrain.json``
+    :param config_hash: the job's config hash
+    :param extra: fields stored with the record (e.g. the run id)
+    """
+
+    def __init__(self, path: str | Path, config_hash: str, extra: dict[str, Any] | None = None) -> None:
+        self.path = Path(path)
+        self.config_hash = config_hash
+        if self.path.is_file():
+            self.data = read_json(self.path)
+            if self.data.get("config_hash") != config_hash:
+                raise ResultsDirError(
+                    f"{str(self.path)!r} belongs to another config (hash {str(self.data.get('config_hash'))[:12]}, "
+                    f"expected {config_hash[:12]})"
+                )
+        else:
+            self.data = {"config_hash": config_hash, "status": "pending", "attempts": []}
+        self.data.update(extra or {})
+
+    def start(self) -> None:
+        """Record the start of an attempt."""
+        for attempt in self.data["attempts"]:
+            if attempt.get("status") == "running":
+                attempt["status"] = "interrupted"
+        self.data["attempts"].append(
+            {"started": time.time(), "status": "running", "host": socket.gethostname(), "pid": os.getpid()}
+        )
+        self.data["status"] = "running"
+        self._write()
+
+    def finish(self, **fields: Any) -> None:
+        """Record success.
+
+        :param fields: extra fields of the attempt (e.g. ``resumed_from``)
+        """
+        self._end("done", fields)
+
+    def fail(self, exc: BaseException) -> None:
+        """Record a failure with its error and traceback.
+
+        :param exc: the exception
+        """
+        self._end(
+            "failed",
+            {
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)),
+            },
+        )
+
+    def note(self, **fields: Any) -> None:
+        """Add fields to the current attempt.
+
+        :param fields: JSON-compatible values
+        """
+        self.data["attempts"][-1].update(fields)
+        self._write()
+
+    @property
+    def attempt(self) -> int:
+        """1-based number of the current attempt."""
+        return len(self.data["attempts"])
+
+    def _end(self, status: str, fields: dict[str, Any]) -> None:
+        attempt = self.data["attempts"][-1]
+        attempt.update(fields, ended=time.time(), status=status)
+        self.data["status"] = status
+        if status == "failed":
+            self.data["error"] = fields.get("error")
+        else:
+            self.data.pop("error", None)
+        self._write()
+
+    def _write(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(self.path, self.data)
