@@ -37,7 +37,8 @@ from sb3_cfp.experiments.store import (
     run_dir,
 )
 
-BACKENDS: tuple[str, ...] = ("local", "ray")
+BACKENDS: tuple[str, ...] = ("local", "ray", "serial")
+"""``serial`` runs the jobs one after another in the calling process (for debugging and tests)."""
 
 
 @dataclasses.dataclass
@@ -268,6 +269,19 @@ def _fail_unstarted(job: Job, reason: str) -> dict[str, Any]:
     return {"job_id": job.job_id, "kind": job.kind, "status": "failed", "error": reason, "wall_s": 0.0}
 
 
+def run_serial(jobs: Sequence[Job], progress: Progress) -> None:
+    """Run the jobs one after another in this process (pretraining jobs first).
+
+    :param jobs: the planned jobs
+    :param progress: the progress tracker
+    """
+    results: dict[str, dict[str, Any]] = {}
+    for job in sorted(jobs, key=lambda j: j.kind != "pretrain"):
+        dependency = results.get(job.depends_on) if job.depends_on else None
+        results[job.job_id] = execute(job.payload, dependency)
+        progress.finish(results[job.job_id])
+
+
 def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: float = 5.0) -> None:
     """Run the jobs in a pool of ``workers`` processes, each job once its dependency has finished.
 
@@ -392,7 +406,7 @@ def run_grid(
 
     :param grid: the grid (:func:`~sb3_cfp.experiments.grid.load_grid`)
     :param out: results directory (created; refused if it holds another grid)
-    :param backend: 'local' or 'ray'
+    :param backend: 'local', 'ray' or 'serial' (in this process, one job after another)
     :param workers: local: pool size (default :func:`free_cores`); ray: CPUs of a local instance (default: Ray's)
     :param ray_address: ray: address of an existing cluster (None: a local instance)
     :param printer: where progress lines go (None: silent)
@@ -407,6 +421,8 @@ def run_grid(
         jobs, skipped = plan_jobs(grid, root)
         if backend == "local":
             parallelism = workers or free_cores()
+        elif backend == "serial":
+            parallelism = 1
         else:
             parallelism = workers or os.cpu_count() or 1
         if printer is not None:
@@ -419,6 +435,8 @@ def run_grid(
         if jobs:
             if backend == "local":
                 run_local(jobs, parallelism, progress)
+            elif backend == "serial":
+                run_serial(jobs, progress)
             else:
                 run_ray(jobs, progress, ray_address, workers)
         progress.report(force=True)

@@ -1,0 +1,109 @@
+"""Command line of the experiments layer.
+
+Usage::
+
+    python -m sb3_cfp.experiments run GRID.yml --out RESULTS_DIR [--backend local|ray] [--workers N]
+                                              [--ray-address ADDRESS]
+    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S]
+    python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
+
+``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_cfp.experiments",
+        description="Run a grid of (algorithm x task x seed x setting) and report it as the paper does.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run (or continue) a grid into a results directory")
+    run.add_argument("grid", help="grid YAML file (see docs/experiments.md)")
+    run.add_argument("--out", required=True, help="results directory (created; refused if it holds another grid)")
+    run.add_argument(
+        "--backend",
+        choices=("local", "ray", "serial"),
+        default="local",
+        help="local: a process pool (default); ray: Ray tasks; serial: one job after another in this process",
+    )
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local: processes (default: free cores); ray: CPUs of a local Ray instance (default: Ray's)",
+    )
+    run.add_argument(
+        "--ray-address",
+        default=None,
+        help="address of an existing Ray cluster (e.g. 'auto' on a cluster node); default: a local Ray instance",
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    report = sub.add_parser("report", help="write the tables and plots of a results directory")
+    report.add_argument("results", help="results directory")
+    report.add_argument("--out", required=True, help="report directory")
+    report.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
+    report.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
+    show = sub.add_parser("show", help="list the runs of a grid and the offline phases they share")
+    show.add_argument("grid", help="grid YAML file")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status.
+
+    :param argv: arguments (default: ``sys.argv[1:]``)
+    """
+    args = _parser().parse_args(argv)
+    from sb3_cfp.experiments.grid import GridError, describe_runs, load_grid
+
+    try:
+        if args.command == "run":
+            from sb3_cfp.experiments.runner import run_grid
+
+            summary = run_grid(
+                load_grid(args.grid),
+                args.out,
+                backend=args.backend,
+                workers=args.workers,
+                ray_address=args.ray_address,
+                printer=None if args.quiet else lambda line: print(line, flush=True),
+            )
+            print(
+                f"{summary.done} runs done, {summary.skipped} finished before, {len(summary.failed)} failed "
+                f"({summary.pretrained} offline phases run) in {summary.wall_s:.0f} s; results in {args.out}"
+            )
+            for run_id, error in summary.failed.items():
+                print(f"failed: {run_id}: {error}", file=sys.stderr)
+            return 1 if summary.failed else 0
+        if args.command == "report":
+            from sb3_cfp.experiments.report import DEFAULT_REPS, write_report
+
+            report = write_report(args.results, args.out, reps=args.reps or DEFAULT_REPS, seed=args.seed)
+            print(
+                f"report of {len(report['tasks'])} tasks x {len(report['methods'])} methods written to {args.out} "
+                f"({len(report['missing_runs'])} runs unfinished)"
+            )
+            return 0
+        grid = load_grid(args.grid)
+        print(f"{grid.name}: {describe_runs(grid.runs)}")
+        groups = grid.pretrain_groups()
+        shared = "" if grid.reuse_pretrained else " (reuse_pretrained: false, each run pretrains itself)"
+        print(f"{len(groups)} distinct offline phases{shared}")
+        for key, runs in groups.items():
+            print(f"  pretrained/{key}: {len(runs)} runs")
+            for run in runs:
+                print(f"    {run.run_id}")
+        return 0
+    except (GridError, FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
