@@ -1,0 +1,181 @@
+"""Grid files: expansion, per-task defaults from zoo_configs, budget scaling, pretraining keys, presets, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from helpers import read_zoo_yaml, zoo_policy_kwargs
+
+from sb3_cfp.experiments.grid import GridError, accepted_kwargs, load_grid, parse_policy_kwargs
+from sb3_cfp.experiments.store import ResultsDirError, claim
+from sb3_cfp.zoo.tables import PAPER_TASKS, WARMUP_STEPS_ROWS
+
+REPO = Path(__file__).resolve().parents[1]
+PRESETS = REPO / "experiments"
+TASK = "cube-double-play-singletask-task2-v0"
+
+
+def grid(**overrides):
+    spec = {"name": "t", "algorithms": ["fql", "fql_cfp"], "envs": [TASK], "seeds": 2}
+    spec.update(overrides)
+    return spec
+
+
+def test_expansion_counts_labels_and_zoo_defaults() -> None:
+    g = load_grid(grid(algorithm_overrides={"fql_cfp": {"warmup_steps": [0, 10_000], "warmup_q_loss": [True, False]}}))
+    assert len(g.runs) == 2 + 4 * 2  # fql: 1 setting x 2 seeds; fql_cfp: 4 settings x 2 seeds
+    labels = sorted({r.setting_label for r in g.runs if r.algo == "fql_cfp"})
+    assert labels == [
+        "warmup_q_loss=false,warmup_steps=0",
+        "warmup_q_loss=false,warmup_steps=10000",
+        "warmup_q_loss=true,warmup_steps=0",
+        "warmup_q_loss=true,warmup_steps=10000",
+    ]
+    fql = next(r for r in g.runs if r.algo == "fql")
+    entry = read_zoo_yaml("fql")[TASK]
+    assert fql.setting_label == "default" and fql.run_id == f"fql/{TASK}/default/seed0"
+    assert fql.kwargs["alpha"] == entry["alpha"] == 300 and fql.kwargs["offline_steps"] == 1_000_000
+    assert fql.kwargs["policy_kwargs"] == zoo_policy_kwargs(entry["policy_kwargs"])
+    assert fql.n_timesteps == entry["n_timesteps"] and "n_timesteps" not in fql.kwargs
+    assert fql.evaluation == {"episodes": 50, "every": 100_000, "seed": 100_000}
+
+
+def test_unknown_env_id_uses_the_default_entry() -> None:
+    g = load_grid(grid(envs=["cube-double-play-singletask-v0"], algorithms=["qc_cfp"], seeds=1))
+    default = read_zoo_yaml("qc_cfp")["default"]
+    run = g.runs[0]
+    assert run.kwargs["offline_steps"] == default["offline_steps"] and run.kwargs["num_samples"] == 4
+    assert run.env_kwargs == default["env_kwargs"]
+
+
+def test_budget_scales_steps_and_networks() -> None:
+    g = load_grid(grid(algorithms=["qcfql_nstep_cfp"], seeds=1, budget={"steps": 0.001, "width": 0.25, "depth": 2}))
+    run = g.runs[0]
+    assert run.kwargs["offline_steps"] == 1000 and run.n_timesteps == 1000
+    assert run.kwargs["warmup_steps"] == round(WARMUP_STEPS_ROWS[TASK][2] * 0.001) == 10
+    assert run.kwargs["learning_starts"] == 5 and run.kwargs["phase_log_interval"] == 5
+    assert run.kwargs["policy_kwargs"]["net_arch"] == [128, 128]
+    assert run.evaluation["every"] == 100 and run.checkpoint_every == 100
+    assert run.kwargs["buffer_size"] == 1000  # never larger than the online steps: same behaviour, less memory
+    # explicit overrides are absolute values, applied after the budget
+    g = load_grid(grid(algorithms=["fql_cfp"], seeds=1, budget={"steps": 0.001}, overrides={"warmup_steps": 7}))
+    assert g.runs[0].kwargs["warmup_steps"] == 7
+
+
+def test_pretrain_key_is_shared_only_by_post_offline_settings() -> None:
+    spec = grid(algorithms=["fql_cfp"], seeds=[0, 1])
+    spec["overrides"] = {"warmup_steps": [0, 1000, 5000], "warmup_q_loss": [True, False], "learning_starts": [0, 10]}
+    g = load_grid(spec)
+    groups = g.pretrain_groups()
+    assert len(g.runs) == 24 and len(groups) == 2  # one offline phase per seed
+    assert all({r.seed for r in runs} == {runs[0].seed} for runs in groups.values())
+    for changed in ({"alpha": [10, 20]}, {"batch_size": [16, 32]}, {"horizon": [1, 2]}, {"tau": [0.005, 0.01]}):
+        g = load_grid(grid(algorithms=["fql_cfp"], seeds=1, overrides=changed))
+        assert len(g.pretrain_groups()) == 2, changed
+    both = load_grid(grid(seeds=1))
+    assert len(both.pretrain_groups()) == 2  # O2O and CFP never share
+
+
+def test_accepted_kwargs_follow_the_constructors() -> None:
+    assert {"alpha", "normalize_q_loss", "offline_steps", "warmup_q_loss", "dataset_kwargs"} <= accepted_kwargs("fql")
+    assert "num_samples" in accepted_kwargs("qc_cfp") and "num_samples" not in accepted_kwargs("fql")
+    assert "bc_loss" in accepted_kwargs("qcfql_nstep") and "alpha" in accepted_kwargs("qcfql")
+    assert "seed" not in accepted_kwargs("fql")
+
+
+def test_policy_kwargs_are_parsed_without_evaluating_code() -> None:
+    assert parse_policy_kwargs("dict(net_arch=[512, 512], n_critics=2)") == {"net_arch": [512, 512], "n_critics": 2}
+    assert parse_policy_kwargs({"net_arch": [8]}) == {"net_arch": [8]}
+    for bad in ("__import__('os').system('true')", "dict(net_arch=list(range(3)))", "dict(**x)"):
+        with pytest.raises(GridError, match="cannot parse policy_kwargs"):
+            parse_policy_kwargs(bad)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"algorithms": ["fql", "sac"]}, r"unknown algorithm 'sac'; expected one of \['fql'"),
+        ({"envs": ["cube-double-play-singletask-task9-v0"]}, "unknown env id 'cube-double-play-singletask-task9-v0'"),
+        ({"overrides": {"alphaa": 3}}, r"\['alphaa'\] is not an argument of FQL \(algorithm 'fql'\)"),
+        ({"algorithms": ["qc"], "overrides": {"alpha": 3}}, r"\['alpha'\] is not an argument of QC"),
+        ({"overrides": {"warmup_steps": [0, 10]}}, r"only apply to CFP variants; 'fql' is conventional O2O"),
+        ({"algorithms": []}, "the grid has no algorithms"),
+        ({"envs": []}, "the grid has no envs"),
+        ({"seeds": 0}, "seeds must be at least 1"),
+        ({"seeds": [1, 1]}, "seeds lists a seed twice"),
+        ({"overrides": {"alpha": []}}, "override 'alpha' is an empty list"),
+        ({"budget": {"steps": -1}}, "budget.steps must be a positive number"),
+        ({"budget": {"stepz": 1}}, "unknown budget keys"),
+        ({"evaluation": {"episodes": 0}}, "evaluation.episodes must be an integer >= 1"),
+        ({"algorithm_overrides": {"qc": {"num_samples": 4}}}, "names 'qc', which is not among the grid's algorithms"),
+        ({"tasks": [TASK]}, r"unknown grid keys \['tasks'\]"),
+    ],
+)
+def test_bad_grids_name_the_problem(change: dict, message: str) -> None:
+    with pytest.raises(GridError, match=message):
+        load_grid(grid(**change))
+
+
+def test_empty_or_missing_grid_file(tmp_path: Path) -> None:
+    (tmp_path / "empty.yml").write_text("")
+    with pytest.raises(GridError, match="the grid is empty"):
+        load_grid(tmp_path / "empty.yml")
+    with pytest.raises(GridError, match="does not exist"):
+        load_grid(tmp_path / "nope.yml")
+    (tmp_path / "list.yml").write_text("- fql\n")
+    with pytest.raises(GridError, match="a grid must be a YAML mapping"):
+        load_grid(tmp_path / "list.yml")
+
+
+def _snapshot(folder: Path) -> dict[str, tuple[int, bytes]]:
+    return {str(p): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_results_directory_belongs_to_one_grid(tmp_path: Path) -> None:
+    first = load_grid(grid(seeds=1))
+    claim(tmp_path / "res", first)
+    assert json.loads((tmp_path / "res" / "grid.json").read_text())["grid_hash"] == first.grid_hash
+    assert yaml.safe_load((tmp_path / "res" / "grid.yml").read_text()) == grid(seeds=1)
+    claim(tmp_path / "res", load_grid(grid(seeds=1)))  # the same grid again: accepted
+    before = _snapshot(tmp_path / "res")
+    with pytest.raises(ResultsDirError, match=r"holds the results of another grid .* 2 runs not in it"):
+        claim(tmp_path / "res", load_grid(grid(seeds=2)))
+    with pytest.raises(ResultsDirError, match="runs with a different config"):
+        claim(tmp_path / "res", load_grid(grid(seeds=1, overrides={"batch_size": 8})))
+    assert _snapshot(tmp_path / "res") == before  # nothing changed
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ResultsDirError, match="is not empty and holds no grid.json"):
+        claim(tmp_path / "other", first)
+    assert sorted(p.name for p in (tmp_path / "other").iterdir()) == ["notes.txt"]
+
+
+# ------------------------------------------------------------------------------------------------- presets
+def test_preset_paper_main() -> None:
+    g = load_grid(PRESETS / "paper_main.yml")
+    assert len(g.runs) == 8 * 28 * 5
+    assert [r.env_id for r in g.runs if r.algo == "fql" and r.seed == 0] == list(PAPER_TASKS)
+    cube = next(r for r in g.runs if r.algo == "qcfql_nstep_cfp" and r.env_id == PAPER_TASKS[9])
+    assert cube.kwargs["warmup_steps"] == 100_000 and cube.kwargs["offline_steps"] == 1_000_000
+    assert cube.n_timesteps == 1_000_000 and cube.evaluation == {"episodes": 50, "every": 100_000, "seed": 100_000}
+
+
+def test_preset_warmup_ablations() -> None:
+    steps = load_grid(PRESETS / "paper_warmup_steps.yml")
+    assert {r.algo for r in steps.runs} == {"qcfql_nstep_cfp", "qcfql_cfp"}
+    values = sorted({r.setting["warmup_steps"] for r in steps.runs})
+    assert values[0] == 0 and values[-1] == 100_000
+    assert len(steps.pretrain_groups()) == len(steps.runs) // len(values)  # one offline phase per setting group
+    qloss = load_grid(PRESETS / "paper_warmup_qloss.yml")
+    assert {r.algo for r in qloss.runs} == {"fql_cfp", "qcfql_cfp", "qcfql_nstep_cfp"}
+    assert {r.setting["warmup_q_loss"] for r in qloss.runs} == {True, False}
+    assert len(qloss.pretrain_groups()) == len(qloss.runs) // 2
+
+
+def test_preset_cpu_small_is_small() -> None:
+    g = load_grid(PRESETS / "cpu_small.yml")
+    assert len(g.runs) <= 8
+    assert all(r.kwargs["offline_steps"] <= 5000 and r.n_timesteps <= 5000 for r in g.runs)
