@@ -22,11 +22,12 @@ Outputs: ``report.md``, ``per_task.tex``, ``aggregates.tex``, ``report.json`` (e
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -197,6 +198,20 @@ def _random_state(seed: int) -> np.random.RandomState:
     return np.random.RandomState(seed)
 
 
+@contextlib.contextmanager
+def _seeded(seed: int) -> Iterator[None]:
+    """Seed numpy's global generator for one rliable call, then restore it.
+
+    rliable's stratified bootstrap draws its resampling indices from ``np.random`` whatever ``random_state`` it is
+    given (``StratifiedBootstrap.update_indices``), so the global generator is what makes a CI reproducible.
+    """
+    from sb3_cfp.experiments.evaluation import isolated_rng
+
+    with isolated_rng(seed), warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch's notice about the random_state rliable passes it
+        yield
+
+
 def interval(
     scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], reps: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -210,8 +225,7 @@ def interval(
     """
     from rliable import library as rly
 
-    with warnings.catch_warnings():  # arch's notice about its random_state argument, which rliable passes
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded(seed):
         point, ci = rly.get_interval_estimates(
             {"m": scores}, func, reps=reps, random_state=_random_state(seed), method="percentile"
         )
@@ -365,10 +379,8 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
 def _profiles(results: Results, methods: Sequence[str], tasks: Sequence[str], reps: int, seed: int) -> dict:
     from rliable import library as rly
 
-    from sb3_cfp.experiments.evaluation import isolated_rng
-
     scores = {m: score_matrix(results, m, tasks, "online") for m in methods}
-    with isolated_rng(seed):  # create_performance_profile takes no generator: seed numpy's for its bootstrap
+    with _seeded(seed):
         profile, ci = rly.create_performance_profile(scores, PROFILE_TAUS, reps=reps)
     return {
         "taus": PROFILE_TAUS.tolist(),
@@ -405,8 +417,7 @@ def _improvement(results: Results, methods: Sequence[str], tasks: Sequence[str],
     for cfp, o2o in cfp_pairs(methods):
         x = score_matrix(results, cfp, tasks, "online")
         y = score_matrix(results, o2o, tasks, "online")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)
+        with _seeded(seed):
             point, ci = rly.get_interval_estimates(
                 {"p": (x, y)}, metrics.probability_of_improvement, reps=reps, random_state=_random_state(seed)
             )
@@ -636,7 +647,7 @@ def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[
             ticklabelsize="small",
         )
     ax.set_ylim(-0.02, 1.02)
-    ax.legend([_method_header(m) for m in methods], fontsize="small", loc="best")
+    _axis_legend(ax, methods, _colors(report["methods"]), [_method_header(m) for m in methods])
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
@@ -663,7 +674,7 @@ def plot_profiles(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
         xlabel=r"final success rate $\tau$",
         ax=ax,
     )
-    ax.legend([_method_header(m) for m in methods], fontsize="small", loc="best")
+    _axis_legend(ax, methods, _colors(report["methods"]), [_method_header(m) for m in methods])
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
@@ -698,7 +709,7 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) 
             ticklabelsize="small",
         )
     left.set_ylim(-0.02, 1.02)
-    left.legend([m.partition(" ")[2] or "default" for m in methods], fontsize="small")
+    _axis_legend(left, methods, colors, [m.partition(" ")[2] or "default" for m in methods])
     points = [report["aggregates"][m]["online"]["iqm"] for m in methods]
     y = np.arange(len(methods))
     centre = np.array([p["point"] for p in points])
@@ -719,6 +730,13 @@ def _colors(methods: Sequence[str]) -> dict[str, Any]:
 
     palette = sns.color_palette("colorblind", max(len(methods), 1))
     return {m: palette[i % len(palette)] for i, m in enumerate(methods)}
+
+
+def _axis_legend(ax: Any, methods: Sequence[str], colors: dict[str, Any], labels: Sequence[str]) -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([0], [0], color=colors[m], lw=2) for m in methods]
+    ax.legend(handles, labels, fontsize="small", loc="best")
 
 
 def _legend(fig: Any, methods: Sequence[str]) -> None:

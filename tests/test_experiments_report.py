@@ -1,0 +1,120 @@
+"""The report's numbers against a direct computation from the per-run files (synthetic results, no training)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from sb3_cfp.experiments.checkpoints import write_json
+from sb3_cfp.experiments.grid import load_grid
+from sb3_cfp.experiments.report import curve_points, load_results, write_report
+from sb3_cfp.experiments.store import StatusFile, claim, run_dir
+
+TASKS = [f"cube-double-play-singletask-task{i}-v0" for i in (1, 2, 3)]
+STEPS = [0, 100, 200]
+
+
+def fake_results(root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = ()) -> dict:
+    """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id."""
+    grid = load_grid({"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds})
+    claim(root, grid)
+    truth = {}
+    for run in grid.runs:
+        if run.run_id in skip:
+            continue
+        rates = rng.integers(0, 11, size=1 + len(STEPS) + (run.paradigm == "cfp")) / 10
+        phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(STEPS) - 1)
+        steps = [0] * (len(phases) - len(STEPS) + 1) + STEPS[1:]
+        evaluations = [
+            {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": -1.0}
+            for p, s, r in zip(phases, steps, rates)
+        ]
+        folder = run_dir(root, run)
+        folder.mkdir(parents=True)
+        record = {
+            "status": "done",
+            "algo": run.algo,
+            "env_id": run.env_id,
+            "seed": run.seed,
+            "setting_label": run.setting_label,
+            "pretrain_key": run.pretrain_key,
+            "evaluations": evaluations,
+            "compute": {"offline": {"wall_s": 2.0, "updates": 10, "computed_in": "this run"}},
+        }
+        write_json(folder / "evaluations.json", record)
+        status = StatusFile(folder / "status.json", run.config_hash)
+        status.start()
+        status.finish()
+        truth[run.run_id] = record
+    return truth
+
+
+def _runs(truth: dict, algo: str, task: str) -> list[dict]:
+    return sorted((r for r in truth.values() if r["algo"] == algo and r["env_id"] == task), key=lambda r: r["seed"])
+
+
+def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
+    truth = fake_results(tmp_path / "res", [0, 1], np.random.default_rng(0))
+    report = write_report(tmp_path / "res", tmp_path / "rep", reps=500)
+    assert report["methods"] == ["fql", "fql_cfp"] and report["tasks"] == TASKS
+    for task in TASKS:
+        for algo in ("fql", "fql_cfp"):
+            runs = _runs(truth, algo, task)
+            offline = [r["evaluations"][0]["success_rate"] for r in runs]
+            online = [r["evaluations"][-1]["success_rate"] for r in runs]
+            entry = report["per_task"][task][algo]
+            assert entry["offline"]["mean"] == pytest.approx(np.mean(offline))
+            assert entry["online"]["mean"] == pytest.approx(np.mean(online))
+            # two seeds: the bootstrap means are a, (a+b)/2 or b, so the 95% percentile CI is [min, max]
+            assert entry["online"]["ci"] == pytest.approx([min(online), max(online)])
+            assert entry["offline"]["ci"] == pytest.approx([min(offline), max(offline)])
+            curve = report["curves"][task][algo]
+            assert curve["steps"] == STEPS
+            points = np.array([[v for _, v in curve_points(r["evaluations"])] for r in runs])
+            assert curve["mean"] == pytest.approx(points.mean(axis=0).tolist())
+            if algo == "fql_cfp":  # the curve starts after the warm-up, not after the offline phase
+                assert points[:, 0].tolist() == [r["evaluations"][1]["success_rate"] for r in runs]
+    for algo in ("fql", "fql_cfp"):
+        scores = np.array([[r["evaluations"][-1]["success_rate"] for r in _runs(truth, algo, t)] for t in TASKS]).T
+        agg = report["aggregates"][algo]["online"]
+        assert agg["iqm"]["point"] == pytest.approx(stats.trim_mean(scores.ravel(), 0.25))
+        assert agg["mean"]["point"] == pytest.approx(scores.mean())
+        assert agg["iqm"]["ci"][0] <= agg["iqm"]["point"] <= agg["iqm"]["ci"][1]
+    cfp = np.array([[r["evaluations"][-1]["success_rate"] for r in _runs(truth, "fql_cfp", t)] for t in TASKS])
+    o2o = np.array([[r["evaluations"][-1]["success_rate"] for r in _runs(truth, "fql", t)] for t in TASKS])
+    direct = np.mean([np.mean((x[:, None] > y[None]) + 0.5 * (x[:, None] == y[None])) for x, y in zip(cfp, o2o)])
+    assert report["probability_of_improvement"]["fql_cfp > fql"]["point"] == pytest.approx(direct)
+    # the markdown and LaTeX tables print these numbers
+    text = (tmp_path / "rep" / "report.md").read_text()
+    entry = report["per_task"][TASKS[0]]["fql_cfp"]
+    cell = f"{100 * entry['offline']['mean']:.1f} [{100 * entry['offline']['ci'][0]:.1f}, "
+    assert cell in text and "FQL-CFP" in text and "FQL-O2O" in text
+    assert "\\rightarrow" in (tmp_path / "rep" / "per_task.tex").read_text()
+    for name in ("curves_per_task.png", "curves_aggregate.png", "performance_profile.png"):
+        assert (tmp_path / "rep" / name).stat().st_size > 1000
+    assert json.loads((tmp_path / "rep" / "report.json").read_text())["per_task"] == report["per_task"]
+
+
+def test_report_is_reproducible_and_lists_missing_runs(tmp_path: Path) -> None:
+    missing = f"fql/{TASKS[1]}/default/seed2"
+    fake_results(tmp_path / "res", [0, 1, 2], np.random.default_rng(1), skip=(missing,))
+    first = write_report(tmp_path / "res", tmp_path / "a", reps=300, seed=3)
+    second = write_report(tmp_path / "res", tmp_path / "b", reps=300, seed=3)
+    assert first["per_task"] == second["per_task"] and first["aggregates"] == second["aggregates"]
+    assert first["missing_runs"] == {missing: "not started"}
+    assert first["aggregate_tasks"] == [TASKS[0], TASKS[2]] and first["aggregate_tasks_dropped"] == [TASKS[1]]
+    assert first["per_task"][TASKS[1]]["fql"]["seeds"] == [0, 1]
+    assert missing in (tmp_path / "a" / "report.md").read_text()
+    assert len(load_results(tmp_path / "res").runs) == 17
+
+
+def test_report_of_an_empty_or_foreign_directory(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="not a results directory"):
+        write_report(tmp_path, tmp_path / "rep")
+    claim(tmp_path / "res", load_grid({"algorithms": ["fql"], "envs": [TASKS[0]], "seeds": 1}))
+    with pytest.raises(ValueError, match="has no finished run"):
+        write_report(tmp_path / "res", tmp_path / "rep")

@@ -1,0 +1,168 @@
+"""Shared pretraining (bit-identical to own pretraining), resume from checkpoints, and SIGKILL mid-grid + re-run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from test_experiments import (
+    REPO,
+    TASK,
+    check_record,
+    policy_state,
+    run_folders,
+    same_state,
+    snapshot,
+    status_of,
+    tiny_grid,
+    write_grid,
+)
+
+from sb3_cfp.experiments import load_grid, run_grid
+from sb3_cfp.experiments.store import read_json
+
+
+def test_shared_pretraining_is_bit_identical_to_own_pretraining(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=[3], algorithm_overrides={})
+    spec["overrides"]["warmup_steps"] = [2, 4]
+    shared = run_grid(load_grid(spec), tmp_path / "shared", backend="serial", printer=None)
+    own = run_grid(load_grid({**spec, "reuse_pretrained": False}), tmp_path / "own", backend="serial", printer=None)
+    assert (shared.done, shared.pretrained, own.done, own.pretrained) == (2, 1, 2, 0)
+    pretrained = list((tmp_path / "shared" / "pretrained").iterdir())
+    assert len(pretrained) == 1  # the two warm-up settings ran the offline phase once
+    info = read_json(pretrained[0] / "pretrain.json")
+    assert info["status"] == "done" and info["shared_by"] == 2 and len(info["attempts"]) == 1
+    assert info["compute"]["offline"]["updates"] == 6
+    assert not (tmp_path / "own" / "pretrained").exists()
+    for label in ("warmup_steps=2", "warmup_steps=4"):
+        a = tmp_path / "shared" / "runs" / "fql_cfp" / TASK / label / "seed3"
+        b = tmp_path / "own" / "runs" / "fql_cfp" / TASK / label / "seed3"
+        ra, rb = read_json(a / "evaluations.json"), read_json(b / "evaluations.json")
+        assert ra["compute"]["offline"]["computed_in"] == f"pretrained/{pretrained[0].name}"
+        assert ra["pretrained"] == {
+            "key": pretrained[0].name,
+            "dir": f"pretrained/{pretrained[0].name}",
+            "shared_by": 2,
+        }
+        assert rb["compute"]["offline"]["computed_in"] == "this run" and rb["pretrained"] is None
+        assert read_json(a / "config.json")["reuses_pretrained"] is True
+        assert [e["returns"] for e in ra["evaluations"]] == [e["returns"] for e in rb["evaluations"]]
+        assert same_state(policy_state(a / "model.zip"), policy_state(b / "model.zip"))
+    # the two settings did diverge after the shared phase
+    runs = tmp_path / "shared" / "runs" / "fql_cfp" / TASK
+    two, four = (policy_state(runs / label / "seed3" / "model.zip") for label in ("warmup_steps=2", "warmup_steps=4"))
+    assert not same_state(two, four)
+
+
+class SimulatedCrashError(RuntimeError):
+    pass
+
+
+def crash_after_checkpoint(monkeypatch, phase: str) -> None:
+    """Make the first checkpoint of ``phase`` (by folder name) raise right after it is saved."""
+    from sb3_cfp.experiments import checkpoints
+
+    real = checkpoints.save_checkpoint
+    fired: list[Path] = []
+
+    def save_then_crash(*args: Any, **kwargs: Any) -> Path:
+        path = real(*args, **kwargs)
+        if f"-{phase}-" in path.name and not fired:
+            fired.append(path)
+            raise SimulatedCrashError(f"simulated crash after {path.name}")
+        return path
+
+    monkeypatch.setattr(checkpoints, "save_checkpoint", save_then_crash)
+
+
+def resume_grid(data_dir: Path) -> dict[str, Any]:
+    return tiny_grid(data_dir, algorithms=["fql_cfp"], seeds=[0], checkpoint_every=2)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(ogbench_data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run folder of the resume grid, run without interruption."""
+    root = tmp_path_factory.mktemp("uninterrupted")
+    assert run_grid(load_grid(resume_grid(ogbench_data_dir)), root, backend="serial", printer=None).done == 1
+    return run_folders(root)[0]
+
+
+@pytest.mark.parametrize("phase", ["warmup", "online"])
+def test_interrupted_run_continues_from_its_checkpoint(
+    ogbench_data_dir: Path, tmp_path: Path, monkeypatch, phase: str, uninterrupted: Path
+) -> None:
+    grid = load_grid(resume_grid(ogbench_data_dir))
+    with monkeypatch.context() as patch:
+        crash_after_checkpoint(patch, phase)
+        first = run_grid(grid, tmp_path / "res", backend="serial", printer=None)
+    folder = run_folders(tmp_path / "res")[0]
+    assert first.done == 0 and "simulated crash" in first.failed[grid.runs[0].run_id]
+    status = read_json(folder / "status.json")
+    assert status["status"] == "failed" and "SimulatedCrashError: simulated crash" in status["attempts"][0]["traceback"]
+    saved = sorted(p.name for p in (folder / "checkpoints").iterdir())
+    assert len(saved) == 1 and f"-{phase}-" in saved[0]
+
+    second = run_grid(grid, tmp_path / "res", backend="serial", printer=None)
+    assert second.done == 1 and not second.failed
+    status = read_json(folder / "status.json")
+    assert [a["status"] for a in status["attempts"]] == ["failed", "done"]
+    assert status["attempts"][1]["resumed_from"] == saved[0]
+    record = check_record(folder, "cfp")
+    assert record["resumed_from"] == saved
+    assert (folder / "progress.attempt2.csv").is_file()
+    ref_folder = uninterrupted
+    ref_state, state = policy_state(ref_folder / "model.zip"), policy_state(folder / "model.zip")
+    ref_record = read_json(ref_folder / "evaluations.json")
+    if phase == "warmup":
+        # nothing of the env had run yet: the resumed run is the uninterrupted one, bit for bit
+        assert same_state(ref_state, state)
+        assert [e["returns"] for e in record["evaluations"]] == [e["returns"] for e in ref_record["evaluations"]]
+    else:
+        # evaluations before the checkpoint are kept; the env restarts, so the rest may differ
+        key = lambda e: (e["phase"], e["online_steps"], e["returns"])  # noqa: E731
+        kept = [key(e) for e in ref_record["evaluations"] if e["online_steps"] <= int(saved[0].split("-")[-1])]
+        assert len(kept) == 2 and [key(e) for e in record["evaluations"][: len(kept)]] == kept
+
+
+def test_sigkill_mid_grid_then_rerun_finishes_only_the_missing_runs(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=4)
+    grid_file = write_grid(tmp_path / "g.yml", spec)
+    results = tmp_path / "res"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sb3_cfp.experiments", "run", str(grid_file), "--out", str(results), "--workers", "1"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own process group: the kill takes the driver and its worker
+    )
+    deadline = time.time() + 240
+    done: list[Path] = []
+    try:
+        while time.time() < deadline and process.poll() is None:
+            done = [f for f in run_folders(results) if status_of(f) == "done"]
+            if done:
+                break
+            time.sleep(0.2)
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+    assert 1 <= len(done) < 4, "the grid must be killed after its first run and before its last"
+    finished = {f: snapshot(f) for f in run_folders(results) if status_of(f) == "done"}
+    summary = run_grid(load_grid(grid_file), results, backend="serial", printer=None)
+    assert summary.skipped == len(finished) and summary.done == 4 - len(finished) and not summary.failed
+    assert all(snapshot(f) == before for f, before in finished.items())  # finished runs untouched
+    for folder in run_folders(results):
+        check_record(folder, "cfp")
+    statuses = [read_json(f / "status.json") for f in run_folders(results)]
+    interrupted = [s for s in statuses if s["attempts"][0]["status"] == "interrupted"]
+    assert all(s["attempts"][-1]["status"] == "done" for s in interrupted)
+    assert json.loads((results / "grid.json").read_text())["name"] == "tiny"
