@@ -283,7 +283,8 @@ def run_serial(jobs: Sequence[Job], progress: Progress) -> None:
 
 
 def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: float = 5.0) -> None:
-    """Run the jobs in a pool of ``workers`` processes, each job once its dependency has finished.
+    """Run the jobs in a pool of ``workers`` processes, each job once its dependency has finished (runs that can
+    start go before pretraining jobs).
 
     :param jobs: the planned jobs
     :param workers: pool size
@@ -300,12 +301,13 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
     futures: dict[Future, Job] = {}
 
     def submit_ready() -> None:
-        for job_id in list(pending):
-            job = pending[job_id]
-            if job.depends_on is None or job.depends_on in results:
-                dependency = results.get(job.depends_on) if job.depends_on else None
-                futures[pool.submit(execute, job.payload, dependency)] = job
-                del pending[job_id]
+        # at most one job per worker in flight; runs whose pretraining is done go first, so results come early
+        ready = [j for j in pending.values() if j.depends_on is None or j.depends_on in results]
+        ready.sort(key=lambda j: j.kind == "pretrain")
+        for job in ready[: max(0, workers - len(futures))]:
+            dependency = results.get(job.depends_on) if job.depends_on else None
+            futures[pool.submit(execute, job.payload, dependency)] = job
+            del pending[job.job_id]
 
     try:
         submit_ready()
@@ -337,8 +339,14 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
                 pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
             submit_ready()
             progress.report()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if pending:  # cannot happen with planned jobs: every dependency is a planned job
+            raise RuntimeError(f"jobs left whose dependency never ran: {sorted(pending)}")
+    except BaseException:
+        # Ctrl-C (which reaches the workers too) or an error here: do not wait for the running jobs; they resume
+        # from their checkpoints on the next call
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_ray(
