@@ -22,6 +22,10 @@ _LAZY.update(
         "OfflinePhase": "sb3_cfp.common.callbacks",
         "ResetCriticAndWarmup": "sb3_cfp.common.callbacks",
         "reset_critic_and_warmup": "sb3_cfp.common.callbacks",
+        "Checkpoint": "sb3_cfp.common.callbacks",
+        "PhaseEvalCallback": "sb3_cfp.common.callbacks",
+        "load": "sb3_cfp.loading",
+        "load_checkpoint": "sb3_cfp.loading",
     }
 )
 

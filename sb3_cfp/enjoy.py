@@ -8,8 +8,8 @@ Example::
 Every flag of ``python -m rl_zoo3.enjoy`` works (``--exp-id``, ``--load-best``, ``--load-checkpoint``,
 ``--load-last-checkpoint``, ``-n``, ``--seed``, ...). Two notes for the flow algorithms:
 
-- actions are stochastic whatever ``--deterministic`` says (the paper's protocol), unless the model was built
-  with ``policy_kwargs: dict(deterministic_noise=True)``;
+- RL Zoo's ``enjoy`` acts deterministically unless ``--stochastic`` is given; the paper's protocol is stochastic,
+  so pass ``--stochastic`` to see the policy as it was evaluated;
 - pass ``--no-render`` on a machine without a display (otherwise the env is built with ``render_mode="human"``).
 """
 

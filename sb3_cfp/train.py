@@ -10,7 +10,7 @@ Every flag of ``python -m rl_zoo3.train`` works unchanged (``--eval-freq``, ``--
 For the eight variants, three defaults differ from RL Zoo's, and an explicit flag overrides each:
 
 - ``--eval-freq 100000 --eval-episodes 50``: the paper's protocol (success rate over 50 stochastic episodes every
-  100k online env steps; the policies ignore ``deterministic=True`` unless built with ``deterministic_noise``);
+  100k online env steps; the evaluation callback of these runs acts stochastically);
 - ``--conf-file zoo_configs/<algo>.yml`` when that file exists in the source checkout (RL Zoo would look for
   ``rl_zoo3/hyperparams/<algo>.yml``, which does not exist for these algorithms).
 

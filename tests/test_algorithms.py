@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import warnings
 
 import numpy as np
 import pytest
@@ -241,16 +242,30 @@ def test_critic_target_uses_gamma_h_and_drops_crossing_chunks() -> None:
     th.testing.assert_close(model._critic_loss(crazy)[0], expected)
 
 
-def test_policy_is_stochastic_by_default_and_deterministic_noise_option() -> None:
-    model = make_model("fql")
-    obs = np.zeros((3, 4), np.float32)
-    a1, _ = model.predict(obs, deterministic=True)
-    a2, _ = model.predict(obs, deterministic=True)
-    assert not np.allclose(a1, a2)  # the references' protocol: noise is always sampled
-    det = make_model("fql", policy_kwargs=dict(net_arch=[16, 16], deterministic_noise=True))
-    b1, _ = det.predict(obs, deterministic=True)
-    b2, _ = det.predict(obs, deterministic=True)
-    np.testing.assert_array_equal(b1, b2)
+@pytest.mark.parametrize("key", sorted(ALGORITHMS))
+def test_deterministic_predict_is_deterministic_and_default_is_stochastic(key: str) -> None:
+    model = make_model(key)
+    model.learn(3)  # a trained critic, so that QC's best-of-N has something to choose with
+    obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
+    state = None if model.horizon == 1 else model.policy.predict(obs)[1]  # open-loop callers pass a state
+    start = np.ones(3, dtype=bool)
+    a1, _ = model.predict(obs, state=state, episode_start=start, deterministic=True)
+    a2, _ = model.predict(obs, state=state, episode_start=start, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    s1, _ = model.predict(obs, state=state, episode_start=start)
+    s2, _ = model.predict(obs, state=state, episode_start=start)
+    assert not np.allclose(s1, s2)  # the paper's protocol: noise is sampled
+
+
+def test_predict_without_state_warns_once_for_chunks() -> None:
+    model = make_model("qcfql")
+    obs = np.zeros((1, 4), np.float32)
+    with pytest.warns(UserWarning, match="closed loop"):
+        model.predict(obs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.predict(obs)  # once only
+        make_model("fql").predict(obs)  # h = 1: nothing to warn about
 
 
 def test_actions_respect_non_unit_action_bounds() -> None:

@@ -88,7 +88,7 @@ def package_edges() -> dict[str, set[str]]:
 def test_rule_table_is_read() -> None:
     modules, allowed = read_rules(RULES_DOC.read_text())
     assert {"datasets", "sources", "common", "algorithms", "registry", "zoo", "toy"} <= set(modules)
-    assert allowed["datasets"] == set() and allowed["common"] == {"datasets"}
+    assert allowed["datasets"] == set() and allowed["common"] == {"datasets", "sb3_cfp.version"}
 
 
 def test_import_graph_follows_the_layers() -> None:

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from helpers import PointEnv, make_dataset
 
+from sb3_cfp import QCFQL
 from sb3_cfp.common.buffers import ChunkReplayBuffer, chunk_statistics
 from sb3_cfp.datasets import OfflineDataset
 
@@ -32,7 +34,9 @@ def _episodes_dataset(lengths: list[int], seed: int = 0, success_at: dict | None
     )
 
 
-def _buffer(horizon: int, n_envs: int = 1, size: int = 100, action_high: float = 1.0) -> ChunkReplayBuffer:
+def _buffer(
+    horizon: int, n_envs: int = 1, size: int = 100, action_high: float = 1.0, **kwargs: bool
+) -> ChunkReplayBuffer:
     return ChunkReplayBuffer(
         size,
         spaces.Box(-np.inf, np.inf, (3,), np.float32),
@@ -41,6 +45,7 @@ def _buffer(horizon: int, n_envs: int = 1, size: int = 100, action_high: float =
         n_envs=n_envs,
         horizon=horizon,
         gamma=GAMMA,
+        **kwargs,
     )
 
 
@@ -105,7 +110,8 @@ def test_offline_chunks_match_brute_force(horizon: int) -> None:
 def test_online_ring_two_envs_with_wraparound(horizon: int) -> None:
     rng = np.random.default_rng(1)
     size_rows = 7
-    buffer = _buffer(horizon, n_envs=2, size=2 * size_rows)
+    # random obs with next_obs = obs + 1 are not a continuous stream: compare with the brute force on dones alone
+    buffer = _buffer(horizon, n_envs=2, size=2 * size_rows, check_continuity=False)
     history: list[list[dict]] = [[], []]
     for _ in range(19):
         obs = rng.normal(size=(2, 3)).astype(np.float32)
@@ -191,3 +197,81 @@ def test_sampling_mixture_and_errors() -> None:
     assert (buffer.sample(100).observations[:, 0] == 7.0).sum().item() == 25
     with pytest.raises(ValueError, match="source"):
         buffer.sample(4, source="nope")
+
+
+def test_close_open_episodes_after_learn() -> None:
+    model = QCFQL(
+        "MlpPolicy",
+        env=PointEnv(),
+        dataset=make_dataset(2),
+        horizon=3,
+        offline_steps=2,
+        batch_size=8,
+        policy_kwargs=dict(net_arch=[8]),
+        seed=0,
+    )
+    buffer = model.replay_buffer
+    assert not buffer.close_open_episodes()  # empty
+    model.learn(7)
+    newest = buffer.pos - 1
+    assert buffer.dones[newest, 0] == 0
+    assert buffer.close_open_episodes()
+    assert buffer.dones[newest, 0] == 1 and buffer.timeouts[newest, 0] == 1
+    assert buffer.online_masks()[newest, 0] == 1.0  # truncation: still bootstraps
+    assert not buffer.close_open_episodes()  # already closed
+
+
+def _add_episode(buffer: ChunkReplayBuffer, start: float, steps: int) -> None:
+    """``steps`` continuing transitions (next_obs of one step is the obs of the next), no episode end."""
+    for t in range(steps):
+        obs = np.full((1, 3), start + t, np.float32)
+        buffer.add(obs, obs + 1.0, np.zeros((1, 2)), np.ones(1), np.zeros(1), [{}])
+
+
+@pytest.mark.parametrize("check_continuity", [True, False])
+def test_chunk_does_not_join_two_learn_calls(check_continuity: bool) -> None:
+    """learn(3); learn(4) stores 3 steps of episode A without an end, then episode B (the env was reset)."""
+    buffer = _buffer(horizon=5, check_continuity=check_continuity)
+    _add_episode(buffer, 0.0, 3)
+    _add_episode(buffer, 100.0, 4)
+    _, _, next_obs, _, masks, valid = buffer._online_chunks(np.array([1]), np.array([0]))
+    if check_continuity:
+        np.testing.assert_array_equal(valid[0], [1, 1, 0, 0, 0])
+        assert buffer.dones[2, 0] == 1 and buffer.timeouts[2, 0] == 1  # A's last step: a truncation
+        assert buffer.online_masks()[2, 0] == 1.0  # still bootstraps from s_3 of episode A
+    else:  # the bug the check prevents: the chunk runs from A into B
+        np.testing.assert_array_equal(valid[0], [1, 1, 1, 1, 1])
+        assert next_obs[0, 0] == 103.0
+
+
+def test_continuing_stream_is_not_cut() -> None:
+    buffer = _buffer(horizon=3)
+    _add_episode(buffer, 0.0, 6)
+    assert buffer.dones[:6, 0].sum() == 0
+    _, _, _, _, _, valid = buffer._online_chunks(np.array([1]), np.array([0]))
+    np.testing.assert_array_equal(valid[0], [1, 1, 1])
+
+
+def test_second_learn_call_ends_the_stored_episode() -> None:
+    model = QCFQL(
+        "MlpPolicy", PointEnv(), dataset=make_dataset(2), horizon=5, offline_steps=2, batch_size=8,
+        policy_kwargs=dict(net_arch=[8]), seed=0,
+    )  # fmt: skip
+    model.learn(3)
+    assert model.replay_buffer.dones[2, 0] == 0
+    model.learn(4)  # reset_num_timesteps=True: the env is reset
+    buffer = model.replay_buffer
+    assert buffer.pos == 7 and buffer.dones[2, 0] == 1 and buffer.timeouts[2, 0] == 1
+    _, _, _, _, _, valid = buffer._online_chunks(np.array([1]), np.array([0]))
+    np.testing.assert_array_equal(valid[0], [1, 1, 0, 0, 0])
+
+
+def test_buffer_sampling_is_seeded() -> None:
+    data = _episodes_dataset([20, 20])
+    first, second = _buffer(horizon=3), _buffer(horizon=3)
+    for buffer in (first, second):
+        buffer.prefill(data)
+        buffer.seed(7)
+    assert th.equal(first.sample(32).observations, second.sample(32).observations)
+    with pytest.raises(ValueError, match="VecNormalize"):
+        first.sample(4, env=object())  # type: ignore[arg-type]

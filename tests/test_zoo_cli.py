@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import csv
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import optuna
 import pytest
+import torch as th
 from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file
 
 REPO = Path(__file__).resolve().parents[1]
@@ -268,3 +271,55 @@ def test_cli_optimize(tmp_path: Path, ogbench_data_dir: Path) -> None:
     trials = optuna.load_study(storage=journal, study_name="zoo").trials
     assert len(trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
     assert all(set(t.params) == {"alpha", "learning_rate"} for t in trials)
+
+
+def _cli_env(data_dir: Path) -> dict[str, str]:
+    return {
+        **os.environ,
+        "SB3_CFP_OGBENCH_DIR": str(data_dir),
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+    }
+
+
+def _train_and_kill(args: list[str], data_dir: Path, run_dir: Path, pattern: str, timeout: float = 120) -> Path:
+    """Start ``sb3_cfp.train``, SIGKILL it once a checkpoint matching ``pattern`` is in ``run_dir``; return it."""
+    cmd = [sys.executable, "-m", "sb3_cfp.train", *args, "--num-threads", "1"]
+    process = subprocess.Popen(cmd, cwd=REPO, env=_cli_env(data_dir), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        found = sorted(run_dir.glob(pattern)) if run_dir.is_dir() else []
+        if found:
+            process.send_signal(signal.SIGKILL)
+            process.wait()
+            return found[-1]
+        if process.poll() is not None:
+            raise AssertionError(f"the run ended before {pattern}: {process.stderr.read().decode()[-3000:]}")
+        time.sleep(0.002)
+    process.kill()
+    raise AssertionError(f"no {pattern} after {timeout} s")
+
+
+def test_cli_resume_with_i_after_sigkill_is_bit_identical(tmp_path: Path, ogbench_data_dir: Path) -> None:
+    """A Zoo run killed in its offline phase and again in its warm-up, continued each time with ``-i`` from its
+    newest phase checkpoint, ends with the parameters of the uninterrupted run (RL Zoo's ``--seed`` fixed)."""
+    common = ["--algo", "fql_cfp", "--env", SMOKE_ENV, "-n", "20", "--eval-freq", "-1", "--save-freq", "5"]
+    common += ["--seed", "3", "-params", "phase_log_interval:5"]
+    straight = tmp_path / "straight"
+    _cli("sb3_cfp.train", [*common, "-f", str(straight)], ogbench_data_dir)
+    logs = tmp_path / "killed"
+    run = logs / "fql_cfp" / f"{SMOKE_ENV}_1"
+    first = _train_and_kill([*common, "-f", str(logs)], ogbench_data_dir, run, "rl_model_offline_*_updates.zip")
+    run2 = logs / "fql_cfp" / f"{SMOKE_ENV}_2"
+    second = _train_and_kill([*common, "-f", str(logs), "-i", str(first)], ogbench_data_dir, run2, "rl_model_warmup_*")
+    assert "offline" in first.name and "warmup" in second.name
+    _cli("sb3_cfp.train", [*common, "-f", str(logs), "-i", str(second)], ogbench_data_dir)
+    import sb3_cfp
+
+    a = sb3_cfp.load(straight / "fql_cfp" / f"{SMOKE_ENV}_1" / f"{SMOKE_ENV}.zip")
+    b = sb3_cfp.load(logs / "fql_cfp" / f"{SMOKE_ENV}_3" / f"{SMOKE_ENV}.zip")
+    assert (a.offline_updates, a.warmup_updates, a.num_timesteps) == (b.offline_updates, b.warmup_updates, 20)
+    for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items()):
+        assert th.equal(x, y), name

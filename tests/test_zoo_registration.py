@@ -21,8 +21,8 @@ def test_register_zoo() -> None:
     import rl_zoo3
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 
-    from sb3_cfp.zoo import register_zoo
     from sb3_cfp.registry import KEYS as ALGORITHM_KEYS
+    from sb3_cfp.zoo import register_zoo
 
     assert sorted(ALGORITHM_KEYS) == sorted(ALGORITHMS)
     register_zoo()
@@ -88,30 +88,6 @@ def test_replay_buffer_path(tmp_path: Path) -> None:
     (tmp_path / "replay_buffer.pkl").touch()
     assert replay_buffer_path(str(tmp_path / "env.zip")) == str(tmp_path / "replay_buffer.pkl")
     assert replay_buffer_path(str(tmp_path / "rl_model_offline_20_updates.zip")) is None
-
-
-def test_close_last_online_episode() -> None:
-    from sb3_cfp.zoo.exp_manager import close_last_online_episode
-
-    model = ALGORITHMS["qcfql"](
-        "MlpPolicy",
-        env=PointEnv(),
-        dataset=make_dataset(2),
-        horizon=3,
-        offline_steps=2,
-        batch_size=8,
-        policy_kwargs=dict(net_arch=[8]),
-        seed=0,
-    )
-    buffer = model.replay_buffer
-    assert not close_last_online_episode(buffer)  # empty
-    model.learn(7)
-    newest = buffer.pos - 1
-    assert buffer.dones[newest, 0] == 0
-    assert close_last_online_episode(buffer)
-    assert buffer.dones[newest, 0] == 1 and buffer.timeouts[newest, 0] == 1
-    assert buffer.online_masks()[newest, 0] == 1.0  # truncation: still bootstraps
-    assert not close_last_online_episode(buffer)  # already closed
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -151,6 +151,8 @@ def expected_entry(algo: str, env_id: str) -> dict[str, Any]:
     if env_id.startswith("scene-"):
         entry["env_kwargs"] = {"sparse": True}
         entry["dataset_kwargs"] = {"sparse": True}
+    if env_id.startswith("cube-quadruple-"):  # the 100M set: one shard at a time, as the QC reference
+        entry["offline_shard_interval"] = 1000
     return entry
 
 

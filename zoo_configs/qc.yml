@@ -240,6 +240,7 @@ cube-quadruple-play-singletask-task1-v0:
   q_agg: mean
   num_samples: 32
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task2-v0:
@@ -259,6 +260,7 @@ cube-quadruple-play-singletask-task2-v0:
   q_agg: mean
   num_samples: 32
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task3-v0:
@@ -278,6 +280,7 @@ cube-quadruple-play-singletask-task3-v0:
   q_agg: mean
   num_samples: 32
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task4-v0:
@@ -297,6 +300,7 @@ cube-quadruple-play-singletask-task4-v0:
   q_agg: mean
   num_samples: 32
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task5-v0:
@@ -316,6 +320,7 @@ cube-quadruple-play-singletask-task5-v0:
   q_agg: mean
   num_samples: 32
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 puzzle-4x4-play-singletask-task1-v0:

@@ -252,6 +252,7 @@ cube-quadruple-play-singletask-task1-v0:
   q_agg: mean
   alpha: 100
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task2-v0:
@@ -272,6 +273,7 @@ cube-quadruple-play-singletask-task2-v0:
   q_agg: mean
   alpha: 100
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task3-v0:
@@ -292,6 +294,7 @@ cube-quadruple-play-singletask-task3-v0:
   q_agg: mean
   alpha: 100
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task4-v0:
@@ -312,6 +315,7 @@ cube-quadruple-play-singletask-task4-v0:
   q_agg: mean
   alpha: 100
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 cube-quadruple-play-singletask-task5-v0:
@@ -332,6 +336,7 @@ cube-quadruple-play-singletask-task5-v0:
   q_agg: mean
   alpha: 100
   phase_log_interval: 5000
+  offline_shard_interval: 1000
   policy_kwargs: dict(net_arch=[512, 512, 512, 512], n_critics=2)
 
 puzzle-4x4-play-singletask-task1-v0:

@@ -14,20 +14,37 @@ only its actor objective.
 
 from __future__ import annotations
 
+import io
+import os
+import pathlib
 import time
 from collections import defaultdict
+from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import configure_logger
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.utils import configure_logger, update_learning_rate
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
+from sb3_cfp.common.checkpoints import (
+    CheckpointError,
+    capture_rng_state,
+    check_checkpoint_class,
+    checkpoint_class_name,
+    checkpoint_family,
+    checkpoint_header,
+    restore_rng_state,
+    write_atomic,
+    zip_path,
+)
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import aggregate_q, polyak_update_
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
@@ -43,6 +60,10 @@ from sb3_cfp.common.validation import (
 from sb3_cfp.datasets import DatasetRef, check_spaces
 
 SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
+
+
+class DivergenceError(RuntimeError):
+    """Training produced a non-finite loss or gradient; the update was not applied."""
 
 
 class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -74,6 +95,11 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param offline_ratio: None (uniform over offline + online data, as the references) or a fixed fraction of
         offline samples per online batch
     :param phase_log_interval: log (dump) every this many offline / warm-up updates
+    :param offline_shard_interval: for a dataset stored as shards (OGBench's 100M sets), hold one shard at a time
+        and move to the next every this many offline updates; online fine-tuning then keeps the shard in use (the
+        QC reference's ``--dataset_replace_interval``). None loads every shard at once
+    :param divergence_guard: stop with a :class:`DivergenceError` (naming the phase, the update and the loss term)
+        as soon as a loss or the gradient norm is not finite, before the update is applied
     :param action_noise: optional extra exploration noise (the references use none)
     :param policy_kwargs: extra policy arguments (``net_arch``, ``n_critics``, ...)
     :param stats_window_size: SB3 episode statistics window
@@ -112,6 +138,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         q_agg: str = "mean",
         offline_ratio: float | None = None,
         phase_log_interval: int = 1000,
+        offline_shard_interval: int | None = None,
+        divergence_guard: bool = True,
         action_noise: ActionNoise | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -145,6 +173,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             support_multi_env=True,
             supported_action_spaces=(spaces.Box,),
         )
+        self._check_no_vec_normalize()
         if not callable(learning_rate):
             check_positive_real("learning_rate", learning_rate)
         self.offline_data = DatasetRef.of(dataset, dataset_kwargs)
@@ -164,11 +193,19 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.q_agg = check_q_agg(q_agg)
         self.offline_ratio = check_offline_ratio(offline_ratio)
         self.phase_log_interval = check_count("phase_log_interval", phase_log_interval, 1)
+        self.offline_shard_interval = (
+            None if offline_shard_interval is None else check_count("offline_shard_interval", offline_shard_interval, 1)
+        )
+        self.divergence_guard = bool(divergence_guard)
+        self.offline_shard = 0
         self.policy_kwargs.update(horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg)
         self.replay_buffer_kwargs.update(horizon=self.horizon, gamma=self.gamma, offline_ratio=self.offline_ratio)
         self.phase_state = PhaseState(first_phase(self.paradigm, self.offline_steps))
         self._rollout_queue: ActionQueue | None = None
         self._rollout_episode_start: np.ndarray | None = None
+        self._phase_callback: BaseCallback | None = None
+        self._stop_requested = False
+        self.last_checkpoint: str | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -181,7 +218,25 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if self.replay_buffer_class is None or not issubclass(self.replay_buffer_class, ChunkReplayBuffer):
             raise TypeError("flow algorithms need a ChunkReplayBuffer (replay_buffer_class)")
         super()._setup_model()
+        self.replay_buffer.seed(self.seed)
         self._create_aliases()
+
+    def _check_no_vec_normalize(self) -> None:
+        if self._vec_normalize_env is not None:
+            raise ValueError(
+                f"{type(self).__name__} does not support VecNormalize: the offline data fix the scale of the inputs, "
+                "and a running normaliser would feed the networks differently scaled observations offline and online. "
+                "Normalise the observations in the dataset and with a fixed wrapper instead"
+            )
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; VecNormalize is refused (see the constructor).
+
+        :param env: the new environment
+        :param force_reset: reset it before the next ``learn()``
+        """
+        super().set_env(env, force_reset)
+        self._check_no_vec_normalize()
 
     def _create_aliases(self) -> None:
         self.actor_bc_flow = self.policy.actor_bc_flow
@@ -190,7 +245,165 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor_bc_flow", "actor_onestep", "critic", "critic_target"]
+        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback"]
+        return [*super()._excluded_save_params(), *excluded]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """Save the model, atomically when ``path`` is a file name (a temporary file renamed into place).
+
+        The file records its class, the sb3-cfp version and the random state of the process (torch, numpy, the
+        replay buffer's sampler), so that :meth:`load` can refuse a wrong class and a resumed run continues
+        bit-identically (on CPU).
+
+        :param path: a file name or an open binary file
+        :param exclude: attributes not to save (SB3 semantics)
+        :param include: attributes to save although excluded by default (SB3 semantics)
+        """
+        self._checkpoint_header = checkpoint_header(type(self).__name__, self.family())
+        buffer = getattr(self, "replay_buffer", None)
+        self._rng_state = capture_rng_state(buffer.rng if isinstance(buffer, ChunkReplayBuffer) else None)
+        if isinstance(path, io.BufferedIOBase):
+            super().save(path, exclude, include)
+            return
+        write_atomic(zip_path(path), lambda handle: super(FlowOffPolicyAlgorithm, self).save(handle, exclude, include))
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """SB3's ``save_replay_buffer``, atomically when ``path`` is a file name.
+
+        :param path: a file name (``.pkl`` appended when it has no suffix) or an open binary file
+        """
+        if isinstance(path, io.BufferedIOBase):
+            super().save_replay_buffer(path)
+            return
+        target = pathlib.Path(path)
+        target = target if target.suffix else target.with_suffix(".pkl")
+        write_atomic(target, lambda handle: super(FlowOffPolicyAlgorithm, self).save_replay_buffer(handle))
+
+    @classmethod
+    def family(cls) -> str:
+        """The algorithm family of the class (``fql``, ``qc``, ``qcfql``, ``qcfql_nstep``): the package it lives in."""
+        parts = cls.__module__.split(".")
+        return parts[-2] if len(parts) > 1 else parts[0]
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfFlowAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        restore_rng: bool = True,
+        **kwargs: Any,
+    ) -> SelfFlowAlgorithm:
+        """Load a model saved by this class (SB3's ``load``; ``kwargs`` override saved attributes).
+
+        :param path: the saved zip
+        :param env: the environment to continue on (its spaces must match)
+        :param device: torch device
+        :param custom_objects: SB3 semantics
+        :param print_system_info: SB3 semantics
+        :param force_reset: reset the env before the next ``learn()`` (SB3 semantics)
+        :param restore_rng: put back the torch / numpy / buffer random state saved in the file, so that training
+            continues exactly as the saved run would have (the default); False keeps SB3's reseeding with ``seed``
+        :param kwargs: attributes to change, e.g. ``dataset=...``, ``warmup_steps=...``
+        :raises CheckpointError: when the file was saved by another class, another file format or plain SB3
+        """
+        check_checkpoint_class(path, cls)
+        return cls._load_unchecked(
+            path, env, device, custom_objects, print_system_info, force_reset, restore_rng, kwargs
+        )
+
+    @classmethod
+    def _load_unchecked(
+        cls: type[SelfFlowAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None,
+        device: th.device | str,
+        custom_objects: dict[str, Any] | None,
+        print_system_info: bool,
+        force_reset: bool,
+        restore_rng: bool,
+        kwargs: dict[str, Any],
+    ) -> SelfFlowAlgorithm:
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        state = getattr(model, "_rng_state", None)
+        if restore_rng and state is not None:
+            restore_rng_state(state, model.replay_buffer.rng)
+        return model
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """SB3's ``load_replay_buffer``; the buffer's sampler continues from the state saved with the model.
+
+        :param path: the pickled buffer
+        :param truncate_last_traj: SB3 semantics (only used with ``HerReplayBuffer``)
+        """
+        super().load_replay_buffer(path, truncate_last_traj)
+        if not isinstance(self.replay_buffer, ChunkReplayBuffer):
+            raise TypeError(f"{path!r} holds a {type(self.replay_buffer).__name__}, not a ChunkReplayBuffer")
+        state = getattr(self, "_rng_state", None)
+        if state is not None and state.get("buffer") is not None:
+            self.replay_buffer.rng.bit_generator.state = state["buffer"]
+
+    @classmethod
+    def from_pretrained(
+        cls: type[SelfFlowAlgorithm],
+        path: str | pathlib.Path,
+        env: GymEnv | None = None,
+        warmup_steps: int | None = None,
+        warmup_q_loss: bool | None = None,
+        device: th.device | str = "auto",
+        **kwargs: Any,
+    ) -> SelfFlowAlgorithm:
+        """CFP-style fine-tuning from any saved model of the same algorithm family, an O2O checkpoint included.
+
+        The actor (BC flow and, where the family has one, the one-step policy) and the actor's optimiser state come
+        from the file; the critic, its target and its optimiser are created afresh. The result is a normal CFP
+        model at the start of its warm-up (``phase == "warmup"``, no warm-up update done yet, no online step): call
+        ``learn(n)`` to warm the new critic up on the offline data and fine-tune online. It saves, loads and resumes
+        like any other model.
+
+        :param path: a model saved by this family's O2O or CFP class (e.g. an ``FQL`` file for ``FQL_CFP``)
+        :param env: the environment to fine-tune on
+        :param warmup_steps: warm-up updates (default: this class's default, 10k)
+        :param warmup_q_loss: keep the actor's Q-loss during the warm-up (default: True)
+        :param device: torch device
+        :param kwargs: attributes to change, e.g. ``dataset=...``, ``learning_rate=...``, ``seed=...``
+        :raises CheckpointError: when the file is not of this family, or ``cls`` is not a CFP class
+        """
+        if cls.paradigm != "cfp":
+            raise CheckpointError(f"{cls.__name__} keeps its offline critic; from_pretrained is for the *_CFP classes")
+        saved = checkpoint_class_name(path)
+        if checkpoint_family(path) != cls.family():
+            raise CheckpointError(
+                f"{os.fspath(path)!r} was saved by {saved}, of another algorithm family than {cls.__name__}; "
+                f"from_pretrained needs the same networks (a {cls.family()} model)"
+            )
+        model = cls._load_unchecked(path, env, device, None, False, True, False, kwargs)
+        offline_updates = model.offline_updates
+        model.warmup_steps = check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
+        model.warmup_q_loss = True if warmup_q_loss is None else bool(warmup_q_loss)
+        model.policy.reset_critic()
+        model._create_aliases()
+        model.phase_state = PhaseState(Phase.WARMUP, offline_updates=offline_updates, critic_reset=True)
+        model.num_timesteps, model._episode_num, model._last_obs = 0, 0, None
+        model._rollout_queue, model._rollout_episode_start = None, None
+        model.pretrained_from = saved
+        return model
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
@@ -236,14 +449,30 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         return getattr(spec, "id", None)
 
     def ensure_offline_data(self) -> None:
-        """Load the offline dataset into the replay buffer if it is not there yet (validated against the env)."""
+        """Load the offline dataset into the replay buffer if it is not there yet (validated against the env).
+
+        With ``offline_shard_interval``, only the shard in use (``offline_shard``) is loaded.
+        """
         if self.replay_buffer.offline_size > 0:
             return
-        dataset = self.offline_data.resolve(self._default_dataset_name(), owner=type(self).__name__)
+        shard = None if self.offline_shard_interval is None else self.offline_shard
+        dataset = self.offline_data.resolve(self._default_dataset_name(), owner=type(self).__name__, shard=shard)
         check_spaces(dataset, self.observation_space, self.action_space)
         self.replay_buffer.prefill(dataset)
         if self.verbose >= 1:
-            print(f"Loaded {len(dataset)} offline transitions from {dataset.name}")
+            where = "" if shard is None else f" (shard {shard})"
+            print(f"Loaded {len(dataset)} offline transitions from {dataset.name}{where}")
+
+    def _rotate_shard_if_due(self) -> None:
+        """Every ``offline_shard_interval`` offline updates, replace the offline data by the next shard."""
+        interval = self.offline_shard_interval
+        if interval is None or self.offline_updates % interval != 0:
+            return
+        count = self.offline_data.num_shards(self._default_dataset_name())
+        if count > 1:
+            self.offline_shard = (self.offline_shard + 1) % count
+            self.replay_buffer.clear_offline()
+            self.ensure_offline_data()
 
     # ------------------------------------------------------------------ phases
     def _ensure_logger(self) -> None:
@@ -251,33 +480,43 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             self.set_logger(configure_logger(self.verbose, self.tensorboard_log, type(self).__name__, True))
 
     def pretrain(
-        self: SelfFlowAlgorithm, steps: int | None = None, progress_bar: bool | None = None
+        self: SelfFlowAlgorithm,
+        steps: int | None = None,
+        progress_bar: bool | None = None,
+        callback: MaybeCallback = None,
     ) -> SelfFlowAlgorithm:
         """Run (more of) the offline phase: O2O trains actor and critic; CFP only the actor (no critic).
 
         :param steps: number of updates to run now (default: what remains of ``offline_steps``)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
+        :param callback: callbacks that observe the updates (see :class:`~sb3_cfp.common.callbacks.PhaseCallback`);
+            inside ``learn()`` its own callbacks are used
         """
         if self.phase is not Phase.OFFLINE:
             raise RuntimeError(f"the offline phase is over (current phase: {self.phase})")
         remaining = self.offline_steps - self.offline_updates
-        self._run_phase(remaining if steps is None else min(check_count("steps", steps, 1), remaining), progress_bar)
+        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
+        self._run_phase(steps, progress_bar, callback)
         return self
 
     def pretrain_bc(
-        self: SelfFlowAlgorithm, steps: int | None = None, progress_bar: bool | None = None
+        self: SelfFlowAlgorithm,
+        steps: int | None = None,
+        progress_bar: bool | None = None,
+        callback: MaybeCallback = None,
     ) -> SelfFlowAlgorithm:
         """Critic-free pretraining (CFP offline phase): the actor's offline loss only, the critic untouched.
 
         :param steps: number of updates to run now (default: what remains of ``offline_steps``)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
+        :param callback: callbacks that observe the updates (see :meth:`pretrain`)
         """
         if self.paradigm != "cfp":
             raise RuntimeError(
                 f"{type(self).__name__} is conventional O2O: its offline phase trains the critic too; use pretrain() "
                 "or the *_CFP variant"
             )
-        return self.pretrain(steps, progress_bar)
+        return self.pretrain(steps, progress_bar, callback)
 
     def reset_critic_and_warmup(
         self: SelfFlowAlgorithm,
@@ -285,6 +524,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         q_loss: bool | None = None,
         progress_bar: bool | None = None,
         steps: int | None = None,
+        callback: MaybeCallback = None,
     ) -> SelfFlowAlgorithm:
         """CFP warm-up: a fresh critic (and target, and critic optimiser), then actor + critic updates on D only.
 
@@ -296,6 +536,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param q_loss: include the actor's Q-loss during warm-up (default: ``self.warmup_q_loss``)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
         :param steps: run at most this many warm-up updates now (default: all that remain)
+        :param callback: callbacks that observe the updates (see :meth:`pretrain`)
         """
         if self.paradigm != "cfp":
             raise RuntimeError(f"{type(self).__name__} is conventional O2O: it keeps its offline critic")
@@ -311,7 +552,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             self._create_aliases()
             self.phase_state.critic_reset = True
         remaining = max(self.warmup_steps - self.warmup_updates, 0)
-        self._run_phase(remaining if steps is None else min(check_count("steps", steps, 1), remaining), progress_bar)
+        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
+        self._run_phase(steps, progress_bar, callback)
         return self
 
     def learn(
@@ -356,10 +598,30 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
         env_reset = reset_num_timesteps or self._last_obs is None
-        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        total, callback = super()._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
         if env_reset or self._rollout_episode_start is None:
             self._rollout_episode_start = np.ones(self.n_envs, dtype=bool)
-        return result
+        self._phase_callback, self._stop_requested = callback, False
+        return total, callback
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """SB3's rollout loop; nothing is collected once a callback stopped training during offline or warm-up."""
+        if self._stop_requested:
+            return RolloutReturn(0, 0, continue_training=False)
+        return super().collect_rollouts(
+            env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
 
     # ------------------------------------------------------------------ acting
     def _sample_action(
@@ -430,7 +692,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         """One update from the same pre-update parameters: both losses first, then both optimiser steps.
 
         The target critic is moved toward the *pre-update* critic (the references' order,
-        ``seohongpark/fql@agents/fql.py``).
+        ``seohongpark/fql@agents/fql.py``). With ``divergence_guard`` a non-finite loss or gradient norm raises
+        :class:`DivergenceError` before anything is changed.
 
         :param batch: the minibatch
         :param critic: train the critic (TD loss, target update)
@@ -451,40 +714,101 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if critic:
             policy.critic_optimizer.zero_grad(set_to_none=True)
         total.backward()
+        if self.divergence_guard:
+            self._check_finite(total, info, critic)
         if critic:
             polyak_update_(list(policy.critic.parameters()), list(policy.critic_target.parameters()), self.tau)
             policy.critic_optimizer.step()
         policy.actor_optimizer.step()
         return info
 
+    def _check_finite(self, total: th.Tensor, info: dict[str, th.Tensor], critic: bool) -> None:
+        """Raise :class:`DivergenceError` if the loss or the gradient norm is NaN or infinite (one host sync)."""
+        params = self.policy.actor_parameters() + (list(self.policy.critic.parameters()) if critic else [])
+        grads = [p.grad for p in params if p.grad is not None]
+        grad_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads))) if grads else th.zeros(())
+        if bool(th.isfinite(total) & th.isfinite(grad_norm)):
+            return
+        bad = [key for key, value in info.items() if not bool(th.isfinite(value).all())]
+        terms = ", ".join(bad) if bad else f"the gradient (norm {grad_norm.item()})"
+        update = self.offline_updates if self.phase is Phase.OFFLINE else self.warmup_updates
+        where = (
+            f"{self.phase} update {update + 1}"
+            if self.phase is not Phase.ONLINE
+            else (f"online update at env step {self.num_timesteps}")
+        )
+        checkpoint = self.last_checkpoint or "none saved (add sb3_cfp.common.callbacks.Checkpoint to keep one)"
+        raise DivergenceError(
+            f"{type(self).__name__}: non-finite {terms} in the {where} (update {self._n_updates + 1} overall); "
+            f"the update was not applied. Last good checkpoint: {checkpoint}"
+        )
+
+    def _phase_progress_remaining(self) -> float:
+        """``progress_remaining`` of the learning-rate schedule: 1 -> 0 within each phase (SB3's own online)."""
+        if self.phase is Phase.OFFLINE:
+            return 1.0 - self.offline_updates / max(self.offline_steps, 1)
+        if self.phase is Phase.WARMUP:
+            return 1.0 - self.warmup_updates / max(self.warmup_steps, 1)
+        return self._current_progress_remaining
+
+    def _apply_learning_rate(self) -> float:
+        """Set every optimiser's learning rate from the schedule at the current progress; return it."""
+        lr = self.lr_schedule(self._phase_progress_remaining())
+        for optimizer in (self.policy.actor_optimizer, self.policy.critic_optimizer):
+            update_learning_rate(optimizer, lr)
+        return lr
+
     def _update(self, steps: int, batch_size: int) -> dict[str, list[th.Tensor]]:
         """``steps`` updates with the losses of the current phase: the one loop of offline, warm-up and online.
+
+        Offline and warm-up updates are shown to the phase callbacks one by one
+        (:func:`~sb3_cfp.common.callbacks.notify_update`); one of them returning False stops the run.
 
         :param steps: number of updates
         :param batch_size: minibatch size
         :return: the per-update loss terms, keyed by name
         """
+        from sb3_cfp.common.callbacks import notify_update
+
         losses = phase_losses(self.paradigm, self.phase, self.warmup_q_loss)
         self.policy.set_training_mode(True)
         infos: dict[str, list[th.Tensor]] = defaultdict(list)
         for _ in range(steps):
+            self._apply_learning_rate()
             batch = self.replay_buffer.sample(batch_size, source=losses.source)
             for key, value in self._gradient_step(batch, losses.critic, losses.q_loss).items():
                 infos[key].append(value)
-        self._n_updates += steps
-        self.phase_state.count(steps)
+            self._n_updates += 1
+            self.phase_state.count(1)
+            if self.phase is Phase.OFFLINE:
+                self._rotate_shard_if_due()
+            if self.phase is not Phase.ONLINE and not notify_update(self._phase_callback):
+                self._stop_requested = True
+                break
         return infos
 
     def _record(self, prefix: str, infos: dict[str, list[th.Tensor]]) -> None:
         for key, values in infos.items():
             self.logger.record(f"{prefix}/{key}", th.stack(values).mean().item())
 
-    def _run_phase(self, steps: int, progress_bar: bool | None) -> None:
+    def _run_phase(self, steps: int, progress_bar: bool | None, callback: MaybeCallback = None) -> None:
         """Run ``steps`` offline or warm-up updates in slices of ``phase_log_interval``, logging after each slice.
 
         :param steps: updates to run now (0: only move to the next phase if this one is complete)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
+        :param callback: callbacks for a call outside ``learn()`` (initialised here)
         """
+        outer_callback = self._phase_callback
+        if callback is not None:
+            self._phase_callback = self._init_callback(callback, progress_bar=False)
+        try:
+            self._run_phase_updates(steps, progress_bar)
+        finally:
+            self._phase_callback = outer_callback if callback is not None else self._phase_callback
+
+    def _run_phase_updates(self, steps: int, progress_bar: bool | None) -> None:
+        from sb3_cfp.common.callbacks import notify_phase_end
+
         phase = self.phase
         if steps > 0:
             self.ensure_offline_data()
@@ -495,27 +819,36 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
             bar = tqdm(total=steps, desc=f"{type(self).__name__} {phase}", unit="upd", dynamic_ncols=True)
         start, done = time.time(), 0
-        while done < steps:
+        while done < steps and not self._stop_requested:
             counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
             size = min(steps - done, self.phase_log_interval - counter % self.phase_log_interval)
-            self._record(str(phase), self._update(size, self.batch_size))
+            infos = self._update(size, self.batch_size)
+            size = len(next(iter(infos.values()), []))
+            self._record(str(phase), infos)
             done += size
             if bar is not None:
                 bar.update(size)
             counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
             self.logger.record(f"{phase}/updates", counter)
             self.logger.record(f"{phase}/updates_per_second", done / max(time.time() - start, 1e-9))
+            self.logger.record(f"{phase}/learning_rate", self.policy.actor_optimizer.param_groups[0]["lr"])
             self.logger.record("time/phase", str(phase))
             self.logger.dump(step=self._n_updates)
         if bar is not None:
             bar.close()
         self._advance_phase()
+        if self.phase is not phase and not notify_phase_end(self._phase_callback, phase):
+            self._stop_requested = True
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         """Online updates (called by SB3's ``learn`` loop): actor + critic on the full replay buffer."""
         if self.phase is not Phase.ONLINE:
             raise RuntimeError(f"online training called during the {self.phase} phase")
-        self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])
+        from sb3_cfp.common.callbacks import notify_update
+
+        self.logger.record("train/learning_rate", self._apply_learning_rate())
         self._record("train", self._update(gradient_steps, batch_size))
+        if not notify_update(self._phase_callback):
+            self._stop_requested = True
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("time/phase", "online")

@@ -17,7 +17,13 @@ fixed ``offline_ratio``) and returns, for chunk length h (1 for FQL):
 - ``valid[:, i]`` = 1 if no episode end happened strictly before step i (the terminal step itself is valid),
 - ``next_observations`` = s_{t+h}, i.e. ``next_obs`` of the chunk's last step.
 
-Chunks never read past the newest online transition: it acts as an episode end for ``valid``.
+Chunks never read past the newest online transition: it acts as an episode end for ``valid``. And a transition
+whose ``next_obs`` is not the observation stored after it in the same env column (an env reset without an episode
+end, e.g. a second ``learn()`` call, or a resumed run) is marked as a time-limit truncation when the next
+transition arrives, so no chunk ever joins two episodes.
+
+Index sampling uses the buffer's own ``numpy.random.Generator`` (:meth:`ChunkReplayBuffer.seed`), saved with the
+buffer and with model checkpoints, so a resumed run draws the same batches as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -87,6 +93,8 @@ class ChunkReplayBuffer(ReplayBuffer):
     :param gamma: discount for the in-chunk reward sum
     :param offline_ratio: if set, the fraction of each batch drawn from the offline data (RLPD-style mixing)
         once online data exist; None samples uniformly over all stored transitions (the references' default)
+    :param check_continuity: mark a stored transition as truncated when the next one added to its env column does
+        not start from its ``next_obs`` (see the module docstring)
     """
 
     def __init__(
@@ -101,6 +109,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         horizon: int = 1,
         gamma: float = 0.99,
         offline_ratio: float | None = None,
+        check_continuity: bool = True,
     ) -> None:
         if optimize_memory_usage:
             raise ValueError("ChunkReplayBuffer does not support optimize_memory_usage=True")
@@ -118,13 +127,11 @@ class ChunkReplayBuffer(ReplayBuffer):
         self.horizon = check_count("horizon", horizon, 1)
         self.gamma = check_real("gamma", gamma, 0.0, 1.0)
         self.offline_ratio = check_offline_ratio(offline_ratio)
-        obs_dim, act_dim = int(np.prod(self.obs_shape)), self.action_dim
+        self.check_continuity = bool(check_continuity)
+        self.rng = np.random.default_rng()
+        obs_dim = int(np.prod(self.obs_shape))
         self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
-        self.offline_next_observations = np.zeros((0, obs_dim), dtype=np.float32)
-        self.offline_actions = np.zeros((0, act_dim), dtype=np.float32)
-        self.offline_rewards = np.zeros((0,), dtype=np.float32)
-        self.offline_terminals = np.zeros((0,), dtype=np.float32)
-        self.offline_masks = np.zeros((0,), dtype=np.float32)
+        self.clear_offline()
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -140,7 +147,60 @@ class ChunkReplayBuffer(ReplayBuffer):
         """Total number of stored transitions (offline + online over all envs)."""
         return self.offline_size + self.online_rows() * self.n_envs
 
+    def seed(self, seed: int | None) -> None:
+        """Re-seed the index sampler.
+
+        :param seed: seed of the buffer's ``numpy.random.Generator`` (None: fresh entropy)
+        """
+        self.rng = np.random.default_rng(seed)
+
     # ------------------------------------------------------------------ filling
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """SB3's ``add``, after ending the previous transition of every env column whose ``next_obs`` is not ``obs``.
+
+        :param obs: (n_envs, obs_dim) s_t
+        :param next_obs: (n_envs, obs_dim) s_{t+1}
+        :param action: (n_envs, A) a_t, scaled to [-1, 1]
+        :param reward: (n_envs,) r_t
+        :param done: (n_envs,) episode ends (termination or truncation)
+        :param infos: per-env info dicts (``TimeLimit.truncated``)
+        """
+        if self.check_continuity and (self.pos > 0 or self.full):
+            prev = (self.pos - 1) % self.buffer_size
+            stored = self.next_observations[prev].reshape(self.n_envs, -1)
+            jumped = np.any(stored != np.asarray(obs, dtype=stored.dtype).reshape(self.n_envs, -1), axis=1)
+            self._end_episodes(prev, jumped & (self.dones[prev] == 0))
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _end_episodes(self, row: int, envs: np.ndarray) -> None:
+        """Mark ``row`` of the selected env columns as a time-limit truncation (episode end, bootstrap kept)."""
+        self.dones[row, envs] = 1.0
+        if self.handle_timeout_termination:
+            self.timeouts[row, envs] = 1.0
+
+    def close_open_episodes(self) -> bool:
+        """Mark the newest online transition of each env as a truncation if it ends no episode already.
+
+        For a run that resets its envs without storing an episode end (a resumed run, ``learn()`` again); the next
+        :meth:`add` would also detect it. Truncation keeps bootstrapping from it (mask 1) while ending chunks there.
+
+        :return: whether a transition was marked
+        """
+        if self.pos == 0 and not self.full:
+            return False
+        newest = (self.pos - 1) % self.buffer_size
+        open_episode = self.dones[newest] == 0
+        self._end_episodes(newest, open_episode)
+        return bool(open_episode.any())
+
     def prefill(self, dataset: Any) -> None:
         """Store an offline dataset (an :class:`~sb3_cfp.datasets.core.OfflineDataset`) by vectorised assignment.
 
@@ -173,6 +233,15 @@ class ChunkReplayBuffer(ReplayBuffer):
             self.offline_terminals = self.offline_terminals.copy()
             self.offline_terminals[-1] = 1.0
 
+    def clear_offline(self) -> None:
+        """Drop the offline data (e.g. before loading the next shard of a sharded dataset)."""
+        obs_dim, act_dim = self.offline_observations.shape[1], self.action_dim
+        self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
+        self.offline_next_observations = np.zeros((0, obs_dim), dtype=np.float32)
+        self.offline_actions = np.zeros((0, act_dim), dtype=np.float32)
+        for field in ("offline_rewards", "offline_terminals", "offline_masks"):
+            setattr(self, field, np.zeros((0,), dtype=np.float32))
+
     def online_masks(self, rows: Any = slice(None), envs: Any = slice(None)) -> np.ndarray:
         """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps).
 
@@ -191,15 +260,18 @@ class ChunkReplayBuffer(ReplayBuffer):
         """Sample ``batch_size`` chunks of length :attr:`horizon`.
 
         :param batch_size: number of chunks B
-        :param env: unused (VecNormalize is not supported with offline data; the obs would not match)
+        :param env: must be None: VecNormalize is not supported (the offline data fix the input scale)
         :param source: 'all' (offline + online, see ``offline_ratio``), 'offline' or 'online'
+        :raises ValueError: when ``env`` is given
         """
+        if env is not None:
+            raise ValueError("ChunkReplayBuffer does not normalise observations: VecNormalize is not supported")
         num_offline, num_online = self._split_batch(batch_size, source)
         parts = []
         if num_offline:
-            parts.append(self._offline_chunks(np.random.randint(0, self.offline_size, size=num_offline)))
+            parts.append(self._offline_chunks(self.rng.integers(0, self.offline_size, size=num_offline)))
         if num_online:
-            starts = np.random.randint(0, self.online_rows() * self.n_envs, size=num_online)
+            starts = self.rng.integers(0, self.online_rows() * self.n_envs, size=num_online)
             parts.append(self._online_chunks(starts // self.n_envs, starts % self.n_envs))
         arrays = parts[0] if len(parts) == 1 else tuple(np.concatenate(x, axis=0) for x in zip(*parts))
         return ChunkSamples(*(self.to_torch(a) for a in arrays))
@@ -221,7 +293,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         if self.offline_ratio is not None and n_off and n_on:
             num_offline = int(round(self.offline_ratio * batch_size))
         else:
-            num_offline = int(np.random.binomial(batch_size, n_off / (n_off + n_on)))
+            num_offline = int(self.rng.binomial(batch_size, n_off / (n_off + n_on)))
         return num_offline, batch_size - num_offline
 
     def _offline_chunks(self, starts: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -1,14 +1,29 @@
-"""SB3 callbacks that run the pre-online phases inside ``learn()`` (the only call RL Zoo makes).
+"""SB3 callbacks for the phases: the runners of the pre-online phases, and callbacks that observe them.
 
-``learn()`` inserts them automatically; list them yourself (e.g. in an RL Zoo YAML ``callback:`` entry) to
-change their settings. Both are idempotent: a phase that has already run is not run again, and a phase
-interrupted by a checkpoint resumes where it stopped.
+- :class:`OfflinePhase` and :class:`ResetCriticAndWarmup` run the offline phase and the CFP warm-up inside
+  ``learn()`` (the only call RL Zoo makes). ``learn()`` inserts them automatically; list them yourself (e.g. in an RL
+  Zoo YAML ``callback:`` entry) to change their settings. Both are idempotent: a phase that has already run is not
+  run again, and a phase interrupted by a checkpoint resumes where it stopped.
+- :class:`PhaseCallback` is an SB3 callback that also sees the updates of the offline and warm-up phases (which take
+  no env step) and the end of each phase: :class:`Checkpoint` (atomic, exact-resume checkpoints in every phase) and
+  :class:`PhaseEvalCallback` (the paper's evaluation protocol after the offline phase, after the warm-up and during
+  online fine-tuning) are built on it.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import pathlib
+import re
+from typing import Any
+
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
+
+from sb3_cfp.common.checkpoints import write_atomic
+from sb3_cfp.common.validation import check_count
 
 
 class OfflinePhase(BaseCallback):
@@ -104,3 +119,317 @@ def with_phase_callbacks(callback: MaybeCallback, paradigm: str, progress_bar: b
         warmup = next((c for c in user if isinstance(c, ResetCriticAndWarmup)), None)
         phases.append(warmup or ResetCriticAndWarmup(progress_bar=progress_bar))
     return CallbackList(phases + [c for c in user if c not in phases])
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# Callbacks that observe the offline and warm-up phases
+# ---------------------------------------------------------------------------------------------------------------------
+
+
+def _leaves(callback: BaseCallback | None) -> list[BaseCallback]:
+    if callback is None:
+        return []
+    if isinstance(callback, CallbackList):
+        return [leaf for child in callback.callbacks for leaf in _leaves(child)]
+    return [callback]
+
+
+class PhaseCallback(BaseCallback):
+    """A callback that also sees the updates of the offline and warm-up phases, which take no env step.
+
+    Besides SB3's hooks (``_on_step`` for every online env step, ...), subclasses may implement
+    :meth:`_on_update` (after every offline / warm-up update, and after each online ``train()``) and
+    :meth:`_on_phase_end` (when the offline or warm-up phase is complete). Returning False stops training.
+    Inside ``learn()`` they are notified automatically; ``pretrain(callback=...)`` and
+    ``reset_critic_and_warmup(callback=...)`` take them too.
+    """
+
+    def on_update(self) -> bool:
+        """Called by the model after an update (see the class docstring)."""
+        return self._on_update()
+
+    def on_phase_end(self, phase: str) -> bool:
+        """Called by the model when ``phase`` ('offline' or 'warmup') is complete.
+
+        :param phase: the phase that just ended
+        """
+        return self._on_phase_end(phase)
+
+    def _on_update(self) -> bool:
+        return True
+
+    def _on_phase_end(self, phase: str) -> bool:
+        return True
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def notify_update(callback: BaseCallback | None) -> bool:
+    """Tell every :class:`PhaseCallback` in ``callback`` (a callback or a ``CallbackList`` tree) about an update.
+
+    :param callback: the model's callbacks
+    :return: False if one of them asks to stop
+    """
+    return all([leaf.on_update() for leaf in _leaves(callback) if isinstance(leaf, PhaseCallback)])
+
+
+def notify_phase_end(callback: BaseCallback | None, phase: str) -> bool:
+    """Tell every :class:`PhaseCallback` in ``callback`` that ``phase`` is complete.
+
+    :param callback: the model's callbacks
+    :param phase: 'offline' or 'warmup'
+    :return: False if one of them asks to stop
+    """
+    return all([leaf.on_phase_end(str(phase)) for leaf in _leaves(callback) if isinstance(leaf, PhaseCallback)])
+
+
+_CHECKPOINT_RE = re.compile(r"^(?P<prefix>.+)_(?P<phase>offline|warmup|online)_(?P<count>\d+)\.zip$")
+_PHASE_ORDER = {"offline": 0, "warmup": 1, "online": 2}
+
+
+def checkpoint_name(prefix: str, phase: str, count: int) -> str:
+    """``<prefix>_<phase>_<count>.zip``: ``count`` is the phase's updates offline / in the warm-up, env steps online.
+
+    :param prefix: the name prefix
+    :param phase: 'offline', 'warmup' or 'online'
+    :param count: updates or env steps
+    """
+    return f"{prefix}_{phase}_{count:010d}.zip"
+
+
+def replay_buffer_name(model_file: str | os.PathLike[str]) -> pathlib.Path:
+    """The replay buffer saved beside a checkpoint (``<checkpoint>_replay_buffer.pkl``).
+
+    :param model_file: the checkpoint zip
+    """
+    path = pathlib.Path(model_file)
+    return path.with_name(path.stem + "_replay_buffer.pkl")
+
+
+def list_checkpoints(save_dir: str | os.PathLike[str], prefix: str = "checkpoint") -> list[pathlib.Path]:
+    """The checkpoints in ``save_dir``, oldest first (by phase, then count).
+
+    :param save_dir: the directory of a :class:`Checkpoint` callback
+    :param prefix: its name prefix
+    """
+    found = []
+    for path in pathlib.Path(save_dir).glob(f"{prefix}_*.zip"):
+        match = _CHECKPOINT_RE.match(path.name)
+        if match is not None and match["prefix"] == prefix:
+            found.append((_PHASE_ORDER[match["phase"]], int(match["count"]), path))
+    return [path for _, _, path in sorted(found)]
+
+
+def latest_checkpoint(save_dir: str | os.PathLike[str], prefix: str = "checkpoint") -> pathlib.Path | None:
+    """The newest checkpoint in ``save_dir``, or None (load it with :func:`sb3_cfp.load`).
+
+    :param save_dir: the directory of a :class:`Checkpoint` callback
+    :param prefix: its name prefix
+    """
+    checkpoints = list_checkpoints(save_dir, prefix)
+    return checkpoints[-1] if checkpoints else None
+
+
+class Checkpoint(PhaseCallback):
+    """Save the model every ``every`` offline / warm-up updates and every ``online_every`` env steps, atomically.
+
+    Each save writes a temporary file and renames it into place, so a process killed in the middle leaves the
+    previous checkpoint intact; only the last ``keep_last`` are kept. A checkpoint holds everything a resumed run
+    needs to continue exactly (weights, optimisers, phase counters, random state, the action queue) and, with
+    ``save_replay_buffer``, the replay buffer beside it (``<name>_replay_buffer.pkl``, written first). The ends of
+    the offline phase and of the warm-up are saved too. Online checkpoints are taken right after the update of
+    their env step, so a resumed run repeats no update and skips none.
+
+    Resume with ``sb3_cfp.load_checkpoint(save_dir, env=...)`` (or :func:`latest_checkpoint` and
+    :func:`sb3_cfp.load`, plus ``load_replay_buffer``), then ``learn(remaining, reset_num_timesteps=False)``.
+
+    :param save_dir: directory of the checkpoints
+    :param every: offline / warm-up updates between checkpoints
+    :param online_every: env steps between online checkpoints (default: ``every``); <= 0: none online
+    :param keep_last: how many checkpoints to keep (>= 1)
+    :param save_replay_buffer: also save the replay buffer (online checkpoints; offline data are reloaded instead)
+    :param name_prefix: file name prefix
+    :param verbose: 1 prints each path
+    """
+
+    def __init__(
+        self,
+        save_dir: str | os.PathLike[str],
+        every: int,
+        online_every: int | None = None,
+        keep_last: int = 2,
+        save_replay_buffer: bool = False,
+        name_prefix: str = "checkpoint",
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.save_dir = pathlib.Path(save_dir)
+        self.every = check_count("every", every, 1)
+        self.online_every = self.every if online_every is None else int(online_every)
+        self.keep_last = check_count("keep_last", keep_last, 1)
+        self.save_replay_buffer = bool(save_replay_buffer)
+        self.name_prefix = name_prefix
+        self._last_online_save = -1
+
+    def _init_callback(self) -> None:
+        self.save_dir.mkdir(parents=True, exist_ok=True)
+
+    def _on_update(self) -> bool:
+        model = self.model
+        phase = str(model.phase)
+        if phase == "online":
+            if self.online_every > 0 and model.num_timesteps % self.online_every == 0:
+                self.save("online", model.num_timesteps)
+            return True
+        count = model.offline_updates if phase == "offline" else model.warmup_updates
+        if count % self.every == 0:
+            self.save(phase, count)
+        return True
+
+    def _on_step(self) -> bool:
+        model = self.model
+        # Before learning starts there is no update to hang the online checkpoints on.
+        if self.online_every > 0 and model.num_timesteps <= model.learning_starts:
+            if model.num_timesteps % self.online_every == 0:
+                self.save("online", model.num_timesteps)
+        return True
+
+    def _on_phase_end(self, phase: str) -> bool:
+        model = self.model
+        count = model.offline_updates if phase == "offline" else model.warmup_updates
+        self.save(phase, count)
+        return True
+
+    def save(self, phase: str, count: int) -> pathlib.Path:
+        """Write one checkpoint (and the replay buffer online, if asked), then drop the oldest beyond ``keep_last``.
+
+        :param phase: the phase named in the file
+        :param count: updates (offline / warm-up) or env steps (online)
+        :return: the checkpoint path
+        """
+        path = self.save_dir / checkpoint_name(self.name_prefix, phase, count)
+        if phase == "online" and count == self._last_online_save:
+            return path
+        if self.save_replay_buffer and phase == "online":
+            self.model.save_replay_buffer(replay_buffer_name(path))
+        self.model.save(path)
+        self.model.last_checkpoint = str(path)
+        if phase == "online":
+            self._last_online_save = count
+        for old in list_checkpoints(self.save_dir, self.name_prefix)[: -self.keep_last]:
+            old.unlink(missing_ok=True)
+            replay_buffer_name(old).unlink(missing_ok=True)
+        if self.verbose >= 1:
+            print(f"Saved checkpoint {path}")
+        return path
+
+
+class PhaseEvalCallback(PhaseCallback):
+    """Evaluate the policy with the paper's protocol at the end of the offline phase, after the warm-up, every
+    ``eval_freq`` online env steps (and optionally every ``eval_every_updates`` offline / warm-up updates).
+
+    The protocol: ``n_eval_episodes`` episodes of a separate env with the stochastic policy (``deterministic=False``
+    by default), chunks executed open loop, success read from the final step's ``info["is_success"]`` (or
+    ``info["success"]``). Built on SB3's :func:`~stable_baselines3.common.evaluation.evaluate_policy`. Each
+    evaluation is logged (``eval/success_rate``, ``eval/mean_reward``, with ``eval/phase``) and appended to
+    :attr:`records`; with ``log_path`` the records are also written (atomically) to that JSON file.
+
+    :param eval_env: the evaluation env
+    :param n_eval_episodes: episodes per evaluation (the paper: 50)
+    :param eval_freq: online env steps between evaluations (<= 0: none online); online step 0 is the evaluation
+        after the warm-up (CFP) or after the offline phase (O2O)
+    :param eval_every_updates: also evaluate every this many offline / warm-up updates (None: only at phase ends)
+    :param deterministic: use the deterministic policy (the paper's protocol is stochastic)
+    :param log_path: a JSON file for the records (None: keep them in memory only)
+    :param verbose: 1 prints each evaluation
+    """
+
+    def __init__(
+        self,
+        eval_env: Any,
+        n_eval_episodes: int = 50,
+        eval_freq: int = 100_000,
+        eval_every_updates: int | None = None,
+        deterministic: bool = False,
+        log_path: str | os.PathLike[str] | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.eval_env = eval_env
+        self.n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes, 1)
+        self.eval_freq = int(eval_freq)
+        self.eval_every_updates = (
+            None if eval_every_updates is None else check_count("eval_every_updates", eval_every_updates, 1)
+        )
+        self.deterministic = bool(deterministic)
+        self.log_path = None if log_path is None else pathlib.Path(log_path)
+        self.records: list[dict[str, Any]] = []
+
+    def _on_update(self) -> bool:
+        model = self.model
+        if self.eval_every_updates is None or str(model.phase) == "online":
+            return True
+        count = model.offline_updates if str(model.phase) == "offline" else model.warmup_updates
+        if count % self.eval_every_updates == 0:
+            self.evaluate(f"during_{model.phase}")
+        return True
+
+    def _on_phase_end(self, phase: str) -> bool:
+        self.evaluate(f"after_{phase}")
+        return True
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.model.num_timesteps % self.eval_freq == 0:
+            self.evaluate("online")
+        return True
+
+    def evaluate(self, label: str) -> dict[str, Any]:
+        """Run one evaluation now and record it.
+
+        :param label: where in the run it happens (``after_offline``, ``after_warmup``, ``online``, ...)
+        :return: the record
+        """
+        from stable_baselines3.common.evaluation import evaluate_policy
+
+        successes: list[float] = []
+
+        def record_success(local: dict[str, Any], _: dict[str, Any]) -> None:
+            if local["done"]:
+                info = local["info"]
+                successes.append(float(bool(info.get("is_success", info.get("success", False)))))
+
+        returns, lengths = evaluate_policy(
+            self.model,
+            self.eval_env,
+            n_eval_episodes=self.n_eval_episodes,
+            deterministic=self.deterministic,
+            return_episode_rewards=True,
+            callback=record_success,
+            warn=False,
+        )
+        model = self.model
+        record = {
+            "label": label,
+            "phase": str(model.phase),
+            "offline_updates": model.offline_updates,
+            "warmup_updates": model.warmup_updates,
+            "num_timesteps": model.num_timesteps,
+            "n_updates": model._n_updates,
+            "success_rate": float(np.mean(successes)) if successes else float("nan"),
+            "mean_return": float(np.mean(returns)),
+            "std_return": float(np.std(returns)),
+            "successes": successes,
+            "returns": [float(r) for r in returns],
+            "lengths": [int(n) for n in lengths],
+        }
+        self.records.append(record)
+        self.logger.record("eval/success_rate", record["success_rate"])
+        self.logger.record("eval/mean_reward", record["mean_return"])
+        self.logger.record("eval/phase", label)
+        if self.log_path is not None:
+            payload = json.dumps(self.records, indent=1).encode()
+            write_atomic(self.log_path, lambda handle: handle.write(payload))
+        if self.verbose >= 1:
+            print(f"[eval {label}] success {record['success_rate']:.2f} over {len(successes)} episodes")
+        return record

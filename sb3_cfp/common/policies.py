@@ -8,6 +8,7 @@ algorithm.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
@@ -38,8 +39,6 @@ class FlowPolicy(BasePolicy):
     :param q_agg: how target values (and best-of-N scores) aggregate the ensemble: 'mean' or 'min'
     :param actor_layer_norm: LayerNorm in actor hidden layers (reference: off)
     :param critic_layer_norm: LayerNorm in critic hidden layers (reference: on)
-    :param deterministic_noise: if True, ``predict(..., deterministic=True)`` uses z = 0; if False (default, the
-        references' protocol), ``deterministic`` is ignored and actions always come from sampled noise
     :param optimizer_class: optimiser class (Adam)
     :param optimizer_kwargs: extra optimiser arguments
     """
@@ -60,7 +59,6 @@ class FlowPolicy(BasePolicy):
         q_agg: str = "mean",
         actor_layer_norm: bool = False,
         critic_layer_norm: bool = True,
-        deterministic_noise: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -83,7 +81,7 @@ class FlowPolicy(BasePolicy):
         self.q_agg = check_q_agg(q_agg)
         self.actor_layer_norm = actor_layer_norm
         self.critic_layer_norm = critic_layer_norm
-        self.deterministic_noise = deterministic_noise
+        self._warned_no_state = False
         self.obs_dim = int(observation_space.shape[0])
         self.primitive_action_dim = int(action_space.shape[0])
         self.chunk_dim = self.horizon * self.primitive_action_dim
@@ -138,7 +136,6 @@ class FlowPolicy(BasePolicy):
             q_agg=self.q_agg,
             actor_layer_norm=self.actor_layer_norm,
             critic_layer_norm=self.critic_layer_norm,
-            deterministic_noise=self.deterministic_noise,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
@@ -147,9 +144,13 @@ class FlowPolicy(BasePolicy):
 
     # ------------------------------------------------------------------ acting
     def sample_noise(self, batch_shape: tuple[int, ...], deterministic: bool = False) -> th.Tensor:
-        """Policy noise z ~ N(0, I_D) (zeros when ``deterministic`` and ``deterministic_noise``)."""
+        """Policy noise z ~ N(0, I_D); ``deterministic``: z = 0, so the same observation gives the same action.
+
+        :param batch_shape: leading dims, e.g. ``(B,)``
+        :param deterministic: return zeros
+        """
         shape = (*batch_shape, self.chunk_dim)
-        if deterministic and self.deterministic_noise:
+        if deterministic:
             return th.zeros(shape, device=self.device)
         return th.randn(shape, device=self.device)
 
@@ -170,16 +171,30 @@ class FlowPolicy(BasePolicy):
     ) -> tuple[np.ndarray, ActionQueue | None]:
         """Next primitive action for each env; with ``horizon > 1`` the chunk queue travels in ``state``.
 
+        Chunks run open loop when the caller passes the returned ``state`` back (and ``episode_start``), as
+        training, SB3's ``evaluate_policy`` / ``EvalCallback`` and RL Zoo's ``enjoy`` do. Without ``state`` (and
+        ``episode_start``) every call samples a new chunk and returns its first action (closed loop), with a
+        one-time warning: that differs from how the policy was trained to act.
+
         :param observation: observation(s)
         :param state: the :class:`ActionQueue` returned by the previous call (None at the start)
         :param episode_start: (n_envs,) booleans; resets those envs' queues
-        :param deterministic: see ``deterministic_noise``
+        :param deterministic: the same action for the same observation (z = 0; QC scores a fixed set of N noise
+            draws). The paper's evaluation protocol is stochastic (``deterministic=False``)
         :return: (actions in the env's bounds, new state; None when ``horizon == 1``)
         """
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
         obs_tensor = obs_tensor.float()  # e.g. OGBench declares float64 observations; the networks are float32
         n_envs = obs_tensor.shape[0]
+        if self.horizon > 1 and state is None and episode_start is None and not self._warned_no_state:
+            warnings.warn(
+                f"{type(self).__name__}.predict() without state: a new chunk of {self.horizon} actions is sampled at "
+                "every call and only its first action is used (closed loop), while training executes chunks open "
+                "loop. Pass state=<returned state> and episode_start=<dones> to execute chunks open loop.",
+                stacklevel=2,
+            )
+            self._warned_no_state = True
         if self.horizon == 1:
             with th.no_grad():
                 scaled = self.sample_chunks(obs_tensor, deterministic).cpu().numpy()

@@ -22,14 +22,18 @@ class DatasetSource:
 
     :param name: the source's name (``ogbench``, ``robomimic``, ``minari``)
     :param claims: whether a dataset name belongs to this source (a cheap string test, no I/O)
-    :param loader: ``"module:function"`` of the loader, called as ``function(name, **kwargs)``
+    :param loader: ``"module:function"`` of the loader, called as ``function(name, **kwargs)``; with ``shard=k`` it
+        must return the k-th shard only
     :param example: an example name, for the error message of an unknown name
+    :param shard_counter: ``"module:function"`` returning the number of shards of a name (``function(name,
+        **kwargs)``); None: the source's datasets are never sharded
     """
 
     name: str
     claims: Callable[[str], bool]
     loader: str
     example: str
+    shard_counter: str | None = None
 
     def load(self, name: str, **kwargs: Any) -> OfflineDataset:
         """Import the loader and call it on ``name``.
@@ -37,8 +41,20 @@ class DatasetSource:
         :param name: the dataset name
         :param kwargs: loader arguments
         """
-        module, _, function = self.loader.partition(":")
-        return getattr(importlib.import_module(module), function)(name, **kwargs)
+        return _entry_point(self.loader)(name, **kwargs)
+
+    def num_shards(self, name: str, **kwargs: Any) -> int:
+        """How many shards ``name`` is stored as (1 when the source has no shards).
+
+        :param name: the dataset name
+        :param kwargs: loader arguments (the same as for :meth:`load`)
+        """
+        return 1 if self.shard_counter is None else int(_entry_point(self.shard_counter)(name, **kwargs))
+
+
+def _entry_point(spec: str) -> Callable[..., Any]:
+    module, _, function = spec.partition(":")
+    return getattr(importlib.import_module(module), function)
 
 
 _SOURCES: dict[str, DatasetSource] = {}
@@ -67,6 +83,16 @@ def find_source(name: str) -> DatasetSource | None:
     :param name: a dataset name
     """
     return next((s for s in _SOURCES.values() if s.claims(name)), None)
+
+
+def num_shards(name: str, **kwargs: Any) -> int:
+    """How many shards a dataset name is stored as (1 for anything that is not sharded).
+
+    :param name: a dataset name (see :func:`load_dataset`)
+    :param kwargs: loader arguments
+    """
+    source = find_source(name) if isinstance(name, str) else None
+    return 1 if source is None else source.num_shards(name, **kwargs)
 
 
 def load_dataset(name: str, **kwargs: Any) -> OfflineDataset:
@@ -138,11 +164,12 @@ class DatasetRef:
             f"{type(dataset).__name__}"
         )
 
-    def resolve(self, default_name: str | None, owner: str = "the model") -> OfflineDataset:
+    def resolve(self, default_name: str | None, owner: str = "the model", shard: int | None = None) -> OfflineDataset:
         """The dataset: the in-memory one, or :func:`load_dataset` of ``name`` (``default_name`` when None).
 
         :param default_name: the name to load when none was given (the algorithm passes its env id)
         :param owner: who needs the data, for the error message (e.g. the algorithm's class name)
+        :param shard: load only this shard of a sharded dataset (None: all of it)
         :raises DatasetError: when there is nothing to load, or the data were in memory and were not restored
         """
         if self.dataset is not None:
@@ -158,7 +185,17 @@ class DatasetRef:
                 f"{owner} needs offline data: pass dataset=<OfflineDataset or dataset id> (or build the model from a "
                 "registered env id that has a dataset)"
             )
+        if shard is not None and num_shards(name, **self.kwargs) > 1:
+            return load_dataset(name, shard=shard, **self.kwargs)
         return load_dataset(name, **self.kwargs)
+
+    def num_shards(self, default_name: str | None) -> int:
+        """How many shards the referenced data are stored as (1 for an in-memory dataset).
+
+        :param default_name: the name used when none was given
+        """
+        name = self.name or default_name
+        return 1 if self.in_memory or name is None else num_shards(name, **self.kwargs)
 
     def __getstate__(self) -> dict[str, Any]:
         return {**self.__dict__, "dataset": None}

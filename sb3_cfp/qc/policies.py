@@ -46,8 +46,20 @@ class QCPolicy(FlowPolicy):
         return candidates[th.arange(batch, device=obs.device), best], scores
 
     def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        noise = self.sample_noise((obs.shape[0], self.num_samples), deterministic)
+        if deterministic:  # the same N candidates' noise for every call, so the choice is a function of obs
+            noise = self._fixed_noise().expand(obs.shape[0], -1, -1)
+        else:
+            noise = self.sample_noise((obs.shape[0], self.num_samples))
         return self.best_of_n(obs, noise)[0]
+
+    def _fixed_noise(self) -> th.Tensor:
+        """N noise draws of a generator seeded 0, shape (1, N, D), cached per device."""
+        cached = getattr(self, "_fixed_noise_cache", None)
+        if cached is None or cached.device != self.device:
+            generator = th.Generator().manual_seed(0)
+            cached = th.randn((1, self.num_samples, self.chunk_dim), generator=generator).to(self.device)
+            self._fixed_noise_cache = cached
+        return cached
 
 
 MlpPolicy = QCPolicy

@@ -27,7 +27,6 @@ from typing import Any
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -58,26 +57,6 @@ def replay_buffer_path(model_path: str) -> str | None:
     return candidate if os.path.isfile(candidate) else None
 
 
-def close_last_online_episode(replay_buffer: ReplayBuffer) -> bool:
-    """Mark the newest online transition of each env as a time-limit truncation (if it ends no episode already).
-
-    A resumed run resets its envs, so the newest stored transition would otherwise be followed by the first step
-    of a different episode. Truncation keeps bootstrapping from it (mask 1) while ending chunks there.
-
-    :param replay_buffer: the loaded buffer
-    :return: whether a transition was marked
-    """
-    if not getattr(replay_buffer, "handle_timeout_termination", False):
-        return False
-    if replay_buffer.pos == 0 and not replay_buffer.full:
-        return False
-    newest = (replay_buffer.pos - 1) % replay_buffer.buffer_size
-    open_episode = replay_buffer.dones[newest] == 0
-    replay_buffer.timeouts[newest][open_episode] = 1.0
-    replay_buffer.dones[newest][open_episode] = 1.0
-    return bool(open_episode.any())
-
-
 class FlowExperimentManager(ExperimentManager):
     """RL Zoo experiment manager that knows the flow algorithms' phases (see the module docstring).
 
@@ -96,8 +75,10 @@ class FlowExperimentManager(ExperimentManager):
         the evaluation would otherwise run on a differently configured env, e.g. another time limit.)
         """
         result = super()._preprocess_hyperparams(hyperparams)
-        if self.is_flow_algo and self._eval_env_kwargs_args is None:
-            self.eval_env_kwargs = self.env_kwargs
+        if self.is_flow_algo:
+            self.deterministic_eval = False  # the paper's protocol: stochastic evaluation episodes
+            if self._eval_env_kwargs_args is None:
+                self.eval_env_kwargs = self.env_kwargs
         return result
 
     def create_callbacks(self) -> None:
@@ -145,7 +126,7 @@ class FlowExperimentManager(ExperimentManager):
             print(f"Loading replay buffer {buffer_path}")
             model.load_replay_buffer(buffer_path)
             if self.truncate_last_trajectory:
-                close_last_online_episode(model.replay_buffer)
+                model.replay_buffer.close_open_episodes()
         print(
             f"Resuming in phase {str(model.phase)!r}: offline updates {model.offline_updates}/{model.offline_steps}, "
             f"warm-up updates {model.warmup_updates}/{model.warmup_steps}"

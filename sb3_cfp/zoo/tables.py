@@ -151,11 +151,16 @@ DESIGN_HYPERPARAMETERS: dict[str, Any] = {
     "gradient_steps": 1,
     "q_agg": "mean",
     "phase_log_interval": 5_000,
+    "offline_shard_interval": 1_000,
 }
 """Settings the paper leaves open, taken from the QC reference (``ColinQiyangLi/qc@main.py``): online capacity
 1M (it holds every online step; the offline data are kept beside it), 5000 online steps before the first online
 update (``--start_training``), one update per env step (UTD 1), ensemble mean in TD targets, logging every 5000
-offline / warm-up updates (``--log_interval``)."""
+offline / warm-up updates (``--log_interval``), and, for the sharded 100M datasets, one shard in memory at a time,
+the next one every 1000 offline updates, the last one kept online (``--dataset_replace_interval``)."""
+
+SHARDED_DOMAINS: tuple[str, ...] = ("cube-quadruple",)
+"""Domains for which the paper uses a sharded dataset (OGBench's 100M play set of Cube Quadruple)."""
 
 SMOKE_HYPERPARAMETERS: dict[str, Any] = {
     "n_timesteps": 100,
@@ -264,6 +269,8 @@ def paper_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     )
     entry.update(task_specific_value(algo, env_id))
     entry["phase_log_interval"] = DESIGN_HYPERPARAMETERS["phase_log_interval"]
+    if ogbench_facts.claims(env_id) and ogbench_facts.parse_ogbench_id(env_id).domain in SHARDED_DOMAINS:
+        entry["offline_shard_interval"] = DESIGN_HYPERPARAMETERS["offline_shard_interval"]
     entry["policy_kwargs"] = PAPER_POLICY_KWARGS
     return entry
 

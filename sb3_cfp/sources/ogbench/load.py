@@ -177,6 +177,20 @@ def _load_relabelled(path: Path, parsed: OGBenchId) -> dict[str, np.ndarray]:
     return {k: data[k] for k in ("observations", "actions", "rewards", "next_observations", "terminals", "masks")}
 
 
+def count_shards(env_id: str, dataset_dir: str | os.PathLike[str] | None = None, split: str = "train", **_: Any) -> int:
+    """The number of files (shards) that hold ``split`` of ``env_id``'s data: 1 for the standard files.
+
+    :param env_id: a singletask id
+    :param dataset_dir: as for :func:`load_ogbench`
+    :param split: ``"train"`` or ``"val"``
+    """
+    try:
+        parsed = parse_ogbench_id(env_id)
+    except ValueError as exc:
+        raise DatasetError(str(exc)) from exc
+    return len(resolve_dataset_files(parsed, dataset_dir, split))
+
+
 def load_ogbench(
     env_id: str,
     dataset_dir: str | os.PathLike[str] | None = None,
@@ -184,6 +198,7 @@ def load_ogbench(
     action_clip_eps: float | None = 1e-5,
     split: str = "train",
     max_transitions: int | None = None,
+    shard: int | None = None,
 ) -> OfflineDataset:
     """Load the OGBench 'play' data of a singletask id as an :class:`OfflineDataset`.
 
@@ -201,7 +216,9 @@ def load_ogbench(
     :param action_clip_eps: clip actions to ``[-1 + eps, 1 - eps]`` (reference loaders); ``None``: no clipping
     :param split: ``"train"`` or ``"val"``
     :param max_transitions: keep at most this many transitions (read shards in order until reached)
-    :raises DatasetError: unknown id, missing file (:class:`OGBenchFileNotFoundError`), or a malformed file
+    :param shard: read only this shard (0-based, in name order) of a sharded directory (:func:`count_shards`)
+    :raises DatasetError: unknown id, missing file (:class:`OGBenchFileNotFoundError`), a malformed file, or a
+        shard index out of range
     """
     try:
         parsed = parse_ogbench_id(env_id)
@@ -211,6 +228,10 @@ def load_ogbench(
     if max_transitions is not None and max_transitions < 1:
         raise DatasetError(f"max_transitions must be >= 1, got {max_transitions}")
     files = resolve_dataset_files(parsed, dataset_dir, split)
+    if shard is not None:
+        if not 0 <= shard < len(files):
+            raise DatasetError(f"{env_id}: shard {shard} requested, but the data hold {len(files)} shard(s)")
+        files = [files[shard]]
     try:
         import ogbench  # noqa: F401
     except ImportError as exc:
@@ -239,6 +260,7 @@ def load_ogbench(
         "task": parsed.resolved_task,
         "ogbench_env_id": parsed.ogbench_env_id,
         "split": split,
+        "shard": shard,
         "files": [str(f) for f in files[: len(parts)]],
         "sparse": use_sparse,
         "action_clip_eps": action_clip_eps,
