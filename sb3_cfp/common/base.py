@@ -46,7 +46,7 @@ from sb3_cfp.common.checkpoints import (
     zip_path,
 )
 from sb3_cfp.common.chunking import ActionQueue
-from sb3_cfp.common.networks import aggregate_q, polyak_update_
+from sb3_cfp.common.networks import polyak_update_, td_loss
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import (
@@ -665,11 +665,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         """
         with th.no_grad():
             next_actions = self.policy.sample_chunks(batch.next_observations)
-            target_q = aggregate_q(self.policy.critic_target(batch.next_observations, next_actions), self.q_agg)
-            target = batch.rewards + (self.gamma**self.horizon) * batch.masks * target_q
-        q = self.policy.critic(batch.observations, batch.actions.flatten(1))
-        loss = ((q - target.unsqueeze(0)).pow(2) * batch.valid[:, -1]).mean()
-        return loss, {"critic_loss": loss.detach(), "q_mean": q.detach().mean(), "target_mean": target.mean()}
+        return td_loss(
+            self.policy.critic, self.policy.critic_target, batch, next_actions, self.gamma**self.horizon, self.q_agg
+        )
 
     def _q_term(
         self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
