@@ -1,0 +1,139 @@
+"""Command line: ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID --episodes N``.
+
+Prints the metric table and the verdict, and writes ``critic_mismatch.json`` and ``critic_mismatch.png`` into
+``--out``. Exit status 0 on success, 2 on bad input (with the reason on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.save_util import load_from_zip_file
+
+
+def infer_algorithm(data: dict[str, Any]) -> str:
+    """The RL Zoo key of the variant that saved ``data`` (the ``data`` entry of an SB3 zip).
+
+    SB3 zips do not store the algorithm class; the policy class names the family (FQL, QC, QCFQL, QCFQL-nstep),
+    and the phase flags the paradigm: an O2O model has no warm-up (``warmup_done`` is always True and
+    ``critic_reset_done`` always False), a CFP model is either before its warm-up (``warmup_done`` False) or has
+    reset its critic.
+
+    :param data: the dict returned by ``load_from_zip_file``
+    :return: a key of :data:`sb3_cfp.ALGORITHMS`
+    :raises ValueError: if the data do not identify a variant
+    """
+    from sb3_cfp import ALGORITHMS
+
+    policy_class = data.get("policy_class")
+    if not isinstance(policy_class, type) or "warmup_done" not in data or "critic_reset_done" not in data:
+        raise ValueError("the zip does not identify an sb3_cfp variant; pass --algo (one of the keys of ALGORITHMS)")
+    cfp = (not data["warmup_done"]) or bool(data["critic_reset_done"])
+    matches = [
+        key
+        for key, cls in ALGORITHMS.items()
+        if cls.policy_aliases.get("MlpPolicy") is policy_class and (cls.paradigm == "cfp") == cfp
+    ]
+    if len(matches) != 1:
+        raise ValueError(
+            f"cannot infer the algorithm from policy class {policy_class.__name__} "
+            f"(candidates {matches or 'none'}); pass --algo"
+        )
+    return matches[0]
+
+
+def _load_model(path: str | Path, algo: str | None = None, env: Any = None, **kwargs: Any) -> Any:
+    """Load a saved sb3_cfp model (to be replaced by ``sb3_cfp.load`` once it exists).
+
+    :param path: the zip file
+    :param algo: RL Zoo key (``fql``, ``qcfql_cfp``, ...); None infers it with :func:`infer_algorithm`
+    :param env: optional env passed to ``load``
+    :param kwargs: other ``load`` arguments (e.g. ``dataset=...``)
+    :return: the model
+    """
+    from sb3_cfp import ALGORITHMS
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"model file {str(path)!r} does not exist")
+    if algo is None:
+        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
+        if data is None:
+            raise ValueError(f"{str(path)!r} holds no SB3 data; pass --algo")
+        algo = infer_algorithm(data)
+    if algo not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algo!r}; expected one of {sorted(ALGORITHMS)}")
+    try:
+        return ALGORITHMS[algo].load(path, env=env, **kwargs)
+    except (KeyError, RuntimeError) as err:
+        raise ValueError(f"cannot load {str(path)!r} as {ALGORITHMS[algo].__name__}: {err}") from err
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The CLI's argument parser."""
+    parser = argparse.ArgumentParser(prog="python -m sb3_cfp.diagnostics", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    cm = sub.add_parser(
+        "critic-mismatch",
+        help="compare a saved model's critic with Monte-Carlo returns of its policy",
+        description="Roll the model's policy out and compare its critic with the returns (docs/diagnostics.md).",
+    )
+    cm.add_argument("model", type=Path, help="saved model (.zip)")
+    cm.add_argument("--env", required=True, help="gymnasium env id the model acts in")
+    cm.add_argument("--episodes", type=int, default=20, help="episodes to roll out (default 20)")
+    cm.add_argument("--seed", type=int, default=0, help="seed of env, policy noise and bootstrap (default 0)")
+    cm.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
+    cm.add_argument("--algo", default=None, help="RL Zoo key of the variant (default: inferred from the zip)")
+    cm.add_argument("--tail-tol", type=float, default=0.05, help="truncation rule: gamma^remaining <= this")
+    cm.add_argument("--min-remaining", type=int, default=None, help="truncation rule in steps (overrides)")
+    cm.add_argument(
+        "--reference-steps", type=int, default=0, help="also measure a fresh critic after N TD updates on D"
+    )
+    cm.add_argument("--dataset", default=None, help="offline dataset id/path for --reference-steps")
+    cm.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
+    cm.add_argument("--device", default="auto", help="torch device (default auto)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line.
+
+    :param argv: arguments (default ``sys.argv[1:]``)
+    :return: exit status
+    """
+    args = build_parser().parse_args(argv)
+    import torch
+
+    from sb3_cfp.diagnostics.mismatch import critic_mismatch
+
+    torch.set_num_threads(1)
+    try:
+        kwargs: dict[str, Any] = {"device": args.device}
+        if args.dataset is not None:
+            kwargs["dataset"] = args.dataset
+        model = _load_model(args.model, args.algo, **kwargs)
+        result = critic_mismatch(
+            model,
+            args.env,
+            n_episodes=args.episodes,
+            seed=args.seed,
+            tail_tol=args.tail_tol,
+            min_remaining=args.min_remaining,
+            reference_steps=args.reference_steps,
+            n_bootstrap=args.bootstrap,
+        )
+    except (ValueError, TypeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(result.summary())
+    json_path = result.save_json(args.out / "critic_mismatch.json")
+    png_path = result.plot(args.out / "critic_mismatch.png")
+    print(f"\nwrote {json_path} and {png_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
