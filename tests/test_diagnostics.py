@@ -366,3 +366,29 @@ def test_callback_with_cfp_phases_inside_learn() -> None:
     callback = CriticMismatchCallback(log_freq=10, max_steps=20, min_remaining=0, n_bootstrap=20)
     model.learn(20, callback=callback)
     assert model.critic_reset_done and [h["timesteps"] for h in callback.history] == [10, 20]
+
+
+def test_bca_interval_reduces_to_percentile_without_skew_or_bias() -> None:
+    from sb3_cfp.diagnostics.core import confidence_interval
+
+    boot = np.linspace(-1.0, 1.0, 2001)
+    jack = np.array([-0.1, 0.0, 0.1])
+    pct = confidence_interval(0.0, boot, jack, 0.95, "percentile")
+    assert confidence_interval(0.0, boot, jack, 0.95, "bca") == pytest.approx(pct)
+    assert pct == pytest.approx((-0.95, 0.95))
+    # A median-biased bootstrap (z0 > 0) moves the BCa interval up relative to the percentile one.
+    shifted = confidence_interval(-0.2, boot, jack, 0.95, "bca")
+    assert shifted[0] > pct[0] and shifted[1] > pct[1]
+
+
+@pytest.mark.slow
+def test_toy_ci_coverage() -> None:
+    """Over 200 independent rollout sets of 200 episodes, the 95% CIs contain the exact values >= 90% of the time."""
+    from sb3_cfp.diagnostics.toy import coverage
+    from sb3_cfp.toy.experiment import run_seed
+
+    th.manual_seed(0)
+    result = run_seed(VALIDATION_CONFIG, 0)
+    critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}
+    cov = coverage(PAPER_MDP, result.pi_hat_on, result.q_pi_on, critics, 200, 200, 200, seed=3, n_bootstrap=500)
+    assert min(cov.values()) >= 0.9, cov

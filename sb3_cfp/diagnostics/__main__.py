@@ -95,6 +95,26 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--dataset", default=None, help="offline dataset id/path for --reference-steps")
     cm.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
     cm.add_argument("--device", default="auto", help="torch device (default auto)")
+    tv = sub.add_parser(
+        "toy-validation",
+        help="validate the diagnostic on the toy MDP against the exact errors",
+        description="Diagnostic vs exact errors of the O2O and CFP critics of the toy MDP (docs/diagnostics.md).",
+    )
+    tv.add_argument("--seeds", type=int, default=5, help="toy seeds 0..n-1 (default 5)")
+    tv.add_argument("--episodes", type=int, default=200, help="diagnostic episodes per seed (default 200)")
+    tv.add_argument("--max-length", type=int, default=200, help="diagnostic episode cap (default 200)")
+    tv.add_argument(
+        "--config",
+        choices=["validation", "paper-start", "paper-final"],
+        default="validation",
+        help="toy settings: the test's reduced ones, or the paper's with 0 / 500 online updates",
+    )
+    tv.add_argument("--coverage", type=int, default=0, help="also repeat the diagnostic N times on seed 0's critics")
+    tv.add_argument(
+        "--coverage-episodes", type=int, nargs="+", default=[50], help="episodes per coverage repetition (several ok)"
+    )
+    tv.add_argument("--interval", choices=["bca", "percentile"], default="bca", help="CI method of the coverage runs")
+    tv.add_argument("--out", type=Path, default=None, help="write the record as JSON to this file")
     return parser
 
 
@@ -110,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_cfp.diagnostics.mismatch import critic_mismatch
 
     torch.set_num_threads(1)
+    if args.command == "toy-validation":
+        return _toy_validation(args)
     try:
         kwargs: dict[str, Any] = {"device": args.device}
         if args.dataset is not None:
@@ -132,6 +154,67 @@ def main(argv: list[str] | None = None) -> int:
     json_path = result.save_json(args.out / "critic_mismatch.json")
     png_path = result.plot(args.out / "critic_mismatch.png")
     print(f"\nwrote {json_path} and {png_path}")
+    return 0
+
+
+def _toy_validation(args: argparse.Namespace) -> int:
+    """The ``toy-validation`` command: prints one line per seed and critic, optionally writes JSON."""
+    import dataclasses
+    import json
+
+    from sb3_cfp.diagnostics.toy import VALIDATION_CONFIG, coverage, toy_validation
+    from sb3_cfp.toy.experiment import ToyConfig
+    from sb3_cfp.toy.mdp import PAPER_MDP
+
+    config = {
+        "validation": VALIDATION_CONFIG,
+        "paper-start": dataclasses.replace(ToyConfig(), online_updates=0),
+        "paper-final": ToyConfig(),
+    }[args.config]
+    record: dict[str, Any] = {"config": dataclasses.asdict(config), "seeds": []}
+    first = None
+    for seed in range(args.seeds):
+        validation, result = toy_validation(config, seed, args.episodes, args.max_length, diagnostic_seed=1000 + seed)
+        first = first or (validation, result)
+        row: dict[str, Any] = {"seed": seed, "rmse_all_edges": validation.rmse_all_edges, "critics": {}}
+        for name in ("o2o", "cfp"):
+            est = validation.table.estimates[name]
+            row["critics"][name] = {"exact": validation.exact[name], **{m: est[m].to_dict() for m in est}}
+            b, mse = est["bias"], est["mse"]
+            print(
+                f"seed {seed} {name}: bias MC {b.value:.3f} [{b.low:.3f}, {b.high:.3f}] exact "
+                f"{validation.exact[name]['bias_vs_q_pi']:.3f}; MSE to G MC {mse.value:.2f} [{mse.low:.2f}, "
+                f"{mse.high:.2f}] exact {validation.exact[name]['mse_to_returns']:.2f}; Spearman "
+                f"{est['spearman'].value:.3f}; RMSE all edges {validation.rmse_all_edges[name]:.3f}"
+            )
+        gap = validation.table.gaps["o2o - cfp"]["mse"]
+        exact_gap = validation.exact["o2o"]["mse_vs_q_pi"] - validation.exact["cfp"]["mse_vs_q_pi"]
+        row["gap_mse"] = {**gap.to_dict(), "exact": exact_gap}
+        print(
+            f"seed {seed} MSE gap o2o - cfp: MC {gap.value:.2f} [{gap.low:.2f}, {gap.high:.2f}] exact {exact_gap:.2f}"
+        )
+        record["seeds"].append(row)
+    if args.coverage and first is not None:
+        validation, result = first
+        critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}
+        record["coverage"] = []
+        for n_eps in args.coverage_episodes:
+            cov = coverage(
+                PAPER_MDP,
+                result.pi_hat_on,
+                result.q_pi_on,
+                critics,
+                args.coverage,
+                n_eps,
+                args.max_length,
+                interval=args.interval,
+            )
+            record["coverage"].append({"reps": args.coverage, "episodes": n_eps, "interval": args.interval, **cov})
+            text = ", ".join(f"{k} {v:.3f}" for k, v in cov.items())
+            print(f"coverage ({args.interval}) over {args.coverage} repetitions of {n_eps} episodes: {text}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(record, indent=1) + "\n")
     return 0
 
 

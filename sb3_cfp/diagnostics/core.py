@@ -30,8 +30,9 @@ discounting). Which pairs are used (:func:`pair_starts`):
 - ``spearman``: rank correlation of ``Q`` with ``G`` (average ranks for ties, which sparse rewards produce); also
   attenuated by return noise; NaN if either side is constant.
 
-**Confidence intervals**: percentile bootstrap over *episodes* (pairs of one episode are correlated), with the same
-resamples for every critic so that differences between critics are paired.
+**Confidence intervals**: bootstrap over *episodes* (pairs of one episode are correlated), with the same resamples
+for every critic so that differences between critics are paired; BCa intervals by default (percentile on request),
+since the per-episode contributions are skewed (a few long episodes carry many pairs).
 """
 
 from __future__ import annotations
@@ -280,6 +281,98 @@ class MetricTable:
         }
 
 
+def _replicates(
+    counts: np.ndarray,
+    values: Mapping[str, np.ndarray],
+    returns: np.ndarray,
+    ep_index: np.ndarray,
+    spearman_for: Sequence[str],
+    block: int,
+) -> dict[str, dict[str, np.ndarray]]:
+    """Every metric of every critic under each row of episode counts (bootstrap resamples or jackknife rows).
+
+    :param counts: (R, M) how often each episode counts in each replicate
+    :param values: critic name -> (N,) values
+    :param returns: (N,) returns
+    :param ep_index: (N,) episode index 0..M-1 of each pair
+    :param spearman_for: critics whose Spearman is replicated (the others get none)
+    :param block: replicates per rank computation
+    :return: name -> metric -> (R,) replicate values
+    """
+    n_eps = counts.shape[1]
+    n_per_ep = np.bincount(ep_index, minlength=n_eps).astype(np.float64)
+    n_r = counts @ n_per_ep
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for name, q in values.items():
+        err = q - returns
+        mse = counts @ np.bincount(ep_index, weights=err**2, minlength=n_eps) / n_r
+        out[name] = {
+            "bias": counts @ np.bincount(ep_index, weights=err, minlength=n_eps) / n_r,
+            "mse": mse,
+            "rmse": np.sqrt(mse),
+        }
+    ranked = [name for name in values if name in spearman_for]
+    if ranked:
+        rho = {name: np.empty(counts.shape[0]) for name in ranked}
+        rg_struct = _rank_structure(returns)
+        q_structs = {name: _rank_structure(values[name]) for name in ranked}
+        for start in range(0, counts.shape[0], block):
+            w = counts[start : start + block][:, ep_index].astype(np.float64)
+            rg = _weighted_ranks(*rg_struct, w)
+            for name in ranked:
+                rho[name][start : start + block] = _weighted_pearson(_weighted_ranks(*q_structs[name], w), rg, w)
+        for name in ranked:
+            out[name]["spearman"] = rho[name]
+    return out
+
+
+def _normal_cdf(x: np.ndarray | float) -> np.ndarray:
+    return 0.5 * (1.0 + np.vectorize(math.erf)(np.asarray(x, np.float64) / math.sqrt(2.0)))
+
+
+def _normal_ppf(p: float) -> float:
+    from scipy.special import ndtri
+
+    return float(ndtri(p))
+
+
+def confidence_interval(
+    point: float, boot: np.ndarray | None, jack: np.ndarray | None, confidence: float, method: str = "bca"
+) -> tuple[float, float]:
+    """A bootstrap CI from replicates: percentile, or BCa (bias-corrected and accelerated, Efron 1987).
+
+    BCa shifts the percentile levels by the bootstrap's median bias ``z0`` and by the skewness of the jackknife
+    replicates ``a``; it falls back to the percentile interval where ``z0`` is not finite.
+
+    :param point: the estimate on all data
+    :param boot: (B,) bootstrap replicates (NaN entries are ignored)
+    :param jack: (M,) leave-one-episode-out replicates (BCa only)
+    :param confidence: CI level
+    :param method: 'bca' or 'percentile'
+    :return: (low, high); NaN if there are no finite replicates
+    """
+    if method not in ("bca", "percentile"):
+        raise ValueError(f"interval must be 'bca' or 'percentile', got {method!r}")
+    if boot is None:
+        return math.nan, math.nan
+    boot = boot[np.isfinite(boot)]
+    if boot.size == 0 or not math.isfinite(point):
+        return math.nan, math.nan
+    alpha = (1.0 - confidence) / 2.0
+    levels = np.array([alpha, 1.0 - alpha])
+    if method == "bca" and jack is not None and np.all(np.isfinite(jack)):
+        below = (np.sum(boot < point) + 0.5 * np.sum(boot == point)) / boot.size
+        if 0.0 < below < 1.0:
+            z0 = _normal_ppf(below)
+            dev = jack.mean() - jack
+            denom = 6.0 * np.sum(dev**2) ** 1.5
+            accel = float(np.sum(dev**3) / denom) if denom > 0 else 0.0
+            z = np.array([_normal_ppf(alpha), _normal_ppf(1.0 - alpha)])
+            levels = _normal_cdf(z0 + (z0 + z) / (1.0 - accel * (z0 + z)))
+    lo, hi = np.quantile(boot, np.clip(levels, 0.0, 1.0))
+    return float(lo), float(hi)
+
+
 def bootstrap_metrics(
     values: Mapping[str, np.ndarray],
     returns: np.ndarray,
@@ -290,6 +383,7 @@ def bootstrap_metrics(
     rng: np.random.Generator | None = None,
     spearman_for: Sequence[str] | None = None,
     block: int = 64,
+    interval: str = "bca",
 ) -> MetricTable:
     """Point estimates and episode-bootstrap CIs of :func:`point_metrics` for every critic, and paired gaps.
 
@@ -303,6 +397,7 @@ def bootstrap_metrics(
     :param spearman_for: critics whose Spearman CI is bootstrapped (the costly part; default: all); the others get
         the point estimate and a NaN CI
     :param block: resamples processed at once by the rank computation (memory ~ block * N)
+    :param interval: 'bca' (default) or 'percentile' (:func:`confidence_interval`)
     :return: the table; CIs are NaN with fewer than 2 episodes
     """
     if not 0.0 < confidence < 1.0:
@@ -314,53 +409,40 @@ def bootstrap_metrics(
     ep_index = ep_index.reshape(-1)
     n_eps = int(ep_index.max()) + 1 if ep_index.size else 0
     names = list(values)
+    arrays = {name: np.asarray(values[name], np.float64) for name in names}
     for a, b in gaps:
         if a not in values or b not in values:
             raise KeyError(f"gap {a!r} - {b!r} names a critic that is not measured ({names})")
-    points = {name: point_metrics(np.asarray(values[name], np.float64), returns) for name in names}
+    points = {name: point_metrics(arrays[name], returns) for name in names}
     rng = np.random.default_rng() if rng is None else rng
-    alpha = (1.0 - confidence) / 2.0
     spearman_for = names if spearman_for is None else list(spearman_for)
-    samples: dict[str, dict[str, np.ndarray]] = {}
+    boot: dict[str, dict[str, np.ndarray]] = {}
+    jack: dict[str, dict[str, np.ndarray]] = {}
     if n_eps >= 2:
         counts = episode_counts(n_eps, n_bootstrap, rng)
-        n_per_ep = np.bincount(ep_index, minlength=n_eps).astype(np.float64)
-        n_b = counts @ n_per_ep
-        weights_needed = any(name in spearman_for for name in names)
-        for name in names:
-            err = np.asarray(values[name], np.float64) - returns
-            s1 = np.bincount(ep_index, weights=err, minlength=n_eps)
-            s2 = np.bincount(ep_index, weights=err**2, minlength=n_eps)
-            mse = counts @ s2 / n_b
-            samples[name] = {"bias": counts @ s1 / n_b, "mse": mse, "rmse": np.sqrt(mse)}
-        if weights_needed:
-            rho = {name: np.empty(n_bootstrap) for name in names if name in spearman_for}
-            rg_struct = _rank_structure(returns)
-            for start in range(0, n_bootstrap, block):
-                w = counts[start : start + block][:, ep_index].astype(np.float64)
-                rg = _weighted_ranks(*rg_struct, w)
-                for name in rho:
-                    rq = _weighted_ranks(*_rank_structure(np.asarray(values[name], np.float64)), w)
-                    rho[name][start : start + block] = _weighted_pearson(rq, rg, w)
-            for name, r in rho.items():
-                samples[name]["spearman"] = r
+        boot = _replicates(counts, arrays, returns, ep_index, spearman_for, block)
+        if interval == "bca":
+            leave_one_out = 1 - np.eye(n_eps, dtype=np.int64)
+            jack = _replicates(leave_one_out, arrays, returns, ep_index, spearman_for, block)
 
-    def interval(draws: np.ndarray | None) -> tuple[float, float]:
-        if draws is None or not np.any(np.isfinite(draws)):
-            return math.nan, math.nan
-        lo, hi = np.nanquantile(draws, [alpha, 1.0 - alpha])
-        return float(lo), float(hi)
+    def ci(point: float, name: str | tuple[str, str], metric: str) -> tuple[float, float]:
+        if isinstance(name, tuple):
+            a, b = name
+            ba, bb = boot.get(a, {}).get(metric), boot.get(b, {}).get(metric)
+            ja, jb = jack.get(a, {}).get(metric), jack.get(b, {}).get(metric)
+            draws = None if ba is None or bb is None else ba - bb
+            loo = None if ja is None or jb is None else ja - jb
+        else:
+            draws, loo = boot.get(name, {}).get(metric), jack.get(name, {}).get(metric)
+        return confidence_interval(point, draws, loo, confidence, interval)
 
-    estimates = {
-        name: {m: Estimate(points[name][m], *interval(samples.get(name, {}).get(m))) for m in METRICS} for name in names
-    }
+    estimates = {name: {m: Estimate(points[name][m], *ci(points[name][m], name, m)) for m in METRICS} for name in names}
     gap_table: dict[str, dict[str, Estimate]] = {}
     for a, b in gaps:
         row = {}
         for m in METRICS:
-            da, db = samples.get(a, {}).get(m), samples.get(b, {}).get(m)
-            draws = None if da is None or db is None else da - db
-            row[m] = Estimate(points[a][m] - points[b][m], *interval(draws))
+            value = points[a][m] - points[b][m]
+            row[m] = Estimate(value, *ci(value, (a, b), m))
         gap_table[f"{a} - {b}"] = row
     return MetricTable(
         estimates=estimates,
@@ -411,7 +493,7 @@ class RecommendationRule:
         needs the bias CI inside the tolerance band and the Spearman CI above this
     """
 
-    min_episodes: int = 10
+    min_episodes: int = 30
     mse_margin: float = 0.0
     bias_tolerance: float = 0.5
     min_spearman: float = 0.3

@@ -35,6 +35,7 @@ from sb3_cfp.diagnostics.core import (
     bias_by_time,
     bootstrap_metrics,
     build_pairs,
+    infer_time_limit,
     min_remaining_steps,
     recommend,
 )
@@ -414,9 +415,10 @@ def critic_mismatch(
         pairs = build_pairs(episodes, horizon, gamma, min_rem, limit)
         if len(pairs) == 0:
             longest = max(e.info.length for e in episodes)
+            inferred = infer_time_limit([e.info for e in episodes], limit)
             raise ValueError(
                 f"no usable pairs: every chunk start lies within min_remaining={min_rem} steps of a truncation "
-                f"(time limit {limit}, longest episode {longest}, gamma {gamma}); the env's time limit is short "
+                f"(time limit {inferred:g}, longest episode {longest}, gamma {gamma}); the env's time limit is short "
                 "for this discount. Pass a larger tail_tol or a smaller min_remaining (0 uses every complete chunk; "
                 "the returns near the end are then biased)"
             )

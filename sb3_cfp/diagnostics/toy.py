@@ -103,6 +103,7 @@ def toy_metrics(
     gaps: tuple[tuple[str, str], ...] = (),
     n_bootstrap: int = 1000,
     confidence: float = 0.95,
+    interval: str = "bca",
 ) -> MetricTable:
     """The diagnostic on the toy MDP: roll ``policy`` out, read each tabular critic on the visited pairs.
 
@@ -116,6 +117,7 @@ def toy_metrics(
     :param gaps: critic pairs whose metric differences are reported
     :param n_bootstrap: episode resamples
     :param confidence: CI level
+    :param interval: 'bca' or 'percentile'
     :return: the metric table
     """
     episodes = rollout_toy(mdp, policy, n_episodes, max_length, rng)
@@ -123,7 +125,9 @@ def toy_metrics(
     s = pairs.observations[:, 0].astype(int)
     a = pairs.chunks[:, 0].astype(int)
     values = {name: np.asarray(q)[s, a] for name, q in critics.items()}
-    return bootstrap_metrics(values, pairs.returns, pairs.episode, gaps, n_bootstrap, confidence, rng)
+    return bootstrap_metrics(
+        values, pairs.returns, pairs.episode, gaps, n_bootstrap, confidence, rng, interval=interval
+    )
 
 
 def _edge_transition(mdp: ToyMDP, policy: np.ndarray) -> np.ndarray:
@@ -271,6 +275,7 @@ def coverage(
     seed: int = 0,
     tail_tol: float = 0.05,
     n_bootstrap: int = 500,
+    interval: str = "bca",
 ) -> dict[str, float]:
     """How often the diagnostic's CIs contain the exact values, over ``n_reps`` independent rollout sets.
 
@@ -284,6 +289,7 @@ def coverage(
     :param seed: seed of the repetitions
     :param tail_tol: truncation rule
     :param n_bootstrap: resamples per repetition
+    :param interval: 'bca' or 'percentile'
     :return: coverage fractions: ``<critic>/bias`` (vs Q^pi), ``<critic>/mse`` (vs the exact MSE to returns),
         ``gap/mse`` (vs the exact MSE gap to Q^pi) and ``gap/mse_sign`` (the CI excludes 0 on the exact side)
     """
@@ -301,7 +307,16 @@ def coverage(
 
     for _ in range(n_reps):
         table = toy_metrics(
-            mdp, policy, critics, n_episodes, max_length, rng, tail_tol, gaps=((a, b),), n_bootstrap=n_bootstrap
+            mdp,
+            policy,
+            critics,
+            n_episodes,
+            max_length,
+            rng,
+            tail_tol,
+            gaps=((a, b),),
+            n_bootstrap=n_bootstrap,
+            interval=interval,
         )
         for name in names:
             add(f"{name}/bias", table.estimates[name]["bias"].contains(exact[name]["bias_vs_q_pi"]))
