@@ -376,9 +376,9 @@ def test_bca_interval_reduces_to_percentile_without_skew_or_bias() -> None:
     pct = confidence_interval(0.0, boot, jack, 0.95, "percentile")
     assert confidence_interval(0.0, boot, jack, 0.95, "bca") == pytest.approx(pct)
     assert pct == pytest.approx((-0.95, 0.95))
-    # A median-biased bootstrap (z0 > 0) moves the BCa interval up relative to the percentile one.
+    # Replicates mostly above the estimate (z0 < 0: the resampling is biased upward) move the interval down.
     shifted = confidence_interval(-0.2, boot, jack, 0.95, "bca")
-    assert shifted[0] > pct[0] and shifted[1] > pct[1]
+    assert shifted[0] < pct[0] and shifted[1] < pct[1]
 
 
 @pytest.mark.slow
