@@ -162,6 +162,7 @@ def _toy_validation(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
+    from sb3_cfp.diagnostics.core import recommend
     from sb3_cfp.diagnostics.toy import VALIDATION_CONFIG, coverage, toy_validation
     from sb3_cfp.toy.experiment import ToyConfig
     from sb3_cfp.toy.mdp import PAPER_MDP
@@ -177,7 +178,7 @@ def _toy_validation(args: argparse.Namespace) -> int:
         validation, result = toy_validation(config, seed, args.episodes, args.max_length, diagnostic_seed=1000 + seed)
         first = first or (validation, result)
         row: dict[str, Any] = {"seed": seed, "rmse_all_edges": validation.rmse_all_edges, "critics": {}}
-        for name in ("o2o", "cfp"):
+        for name in validation.table.estimates:
             est = validation.table.estimates[name]
             row["critics"][name] = {"exact": validation.exact[name], **{m: est[m].to_dict() for m in est}}
             b, mse = est["bias"], est["mse"]
@@ -187,16 +188,21 @@ def _toy_validation(args: argparse.Namespace) -> int:
                 f"{mse.high:.2f}] exact {validation.exact[name]['mse_to_returns']:.2f}; Spearman "
                 f"{est['spearman'].value:.3f}; RMSE all edges {validation.rmse_all_edges[name]:.3f}"
             )
-        gap = validation.table.gaps["o2o - cfp"]["mse"]
-        exact_gap = validation.exact["o2o"]["mse_vs_q_pi"] - validation.exact["cfp"]["mse_vs_q_pi"]
-        row["gap_mse"] = {**gap.to_dict(), "exact": exact_gap}
-        print(
-            f"seed {seed} MSE gap o2o - cfp: MC {gap.value:.2f} [{gap.low:.2f}, {gap.high:.2f}] exact {exact_gap:.2f}"
-        )
+        row["gap_mse"] = {}
+        for key, gaps in validation.table.gaps.items():
+            a, b = key.split(" - ")
+            gap = gaps["mse"]
+            exact_gap = validation.exact[a]["mse_vs_q_pi"] - validation.exact[b]["mse_vs_q_pi"]
+            verdict = recommend(validation.table, a, b).verdict
+            row["gap_mse"][key] = {**gap.to_dict(), "exact": exact_gap, "verdict": verdict}
+            print(
+                f"seed {seed} MSE gap {key}: MC {gap.value:.2f} [{gap.low:.2f}, {gap.high:.2f}] exact {exact_gap:.2f};"
+                f" rule with reference {b}: {verdict}"
+            )
         record["seeds"].append(row)
     if args.coverage and first is not None:
         validation, result = first
-        critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}
+        critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}  # coverage compares exactly these two
         record["coverage"] = []
         for n_eps in args.coverage_episodes:
             cov = coverage(

@@ -16,8 +16,11 @@ rule: with ``d_t(e)`` the probability that edge e is taken at step t and ``W`` t
 
 computed by finite-horizon recursions of the first two moments of the capped return.
 :func:`toy_validation` runs the toy pipeline (:func:`sb3_cfp.toy.experiment.run_seed`) and measures the critic
-O2O starts online with (phi_off, trained offline) and the one CFP starts with, against the online actor
-pi_hat_on; :func:`coverage` repeats the diagnostic to measure how often its CIs contain the exact values.
+of the O2O and CFP arms (with ``online_updates = 0`` the ones each paradigm *starts* online with: phi_off and
+phi_init) and, as the reference of the recommendation rule, a warm-up critic (a fresh critic trained on D_off
+with pi_hat_on in the TD target,
+:func:`warmup_critic`), against the online actor pi_hat_on; :func:`coverage` repeats the diagnostic to measure
+how often its CIs contain the exact values.
 """
 
 from __future__ import annotations
@@ -197,11 +200,57 @@ def exact_errors(
     return {name: dict(zip(keys, (s / total).tolist())) for name, s in sums.items()}
 
 
+def warmup_critic(
+    mdp: ToyMDP,
+    config: ToyConfig,
+    start_params: dict[str, Any],
+    policy: np.ndarray,
+    n_updates: int,
+    seed: int,
+) -> np.ndarray:
+    """The toy analogue of a CFP warm-up critic: from ``start_params``, TD updates on a fresh sample of D_off with
+    ``a' ~ policy`` (the online actor) in the target; the analogue of :func:`~sb3_cfp.diagnostics.reference_policy`.
+
+    :param mdp: the MDP
+    :param config: toy settings (D_off size and policy, batch size, learning rate, tau)
+    :param start_params: the critic's starting parameters (a fresh initialisation: phi_init)
+    :param policy: (S, S) policy matrix of the TD target (pi_hat_on)
+    :param n_updates: TD updates
+    :param seed: seed of the data sample, minibatches and a'
+    :return: (S, S) Q matrix of the trained critic
+    """
+    import torch
+
+    from sb3_cfp.toy.experiment import TensorData
+    from sb3_cfp.toy.mdp import offline_policy, sample_episodes
+    from sb3_cfp.toy.networks import Critic, canvas_embedding, clone_module, critic_matrix, td_update
+
+    rng = np.random.default_rng(seed)
+    embedding = canvas_embedding(mdp.n_states)
+    data = sample_episodes(
+        mdp, offline_policy(mdp, config.offline_greed), config.offline_episodes, config.max_episode_length, rng
+    )
+    tensors = TensorData.from_transitions(data, embedding)
+    critic = Critic(mdp.n_states, hidden_dim=config.critic_hidden_dim)
+    critic.load_state_dict(start_params)
+    target = clone_module(critic)
+    optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
+    for _ in range(n_updates):
+        batch = tensors.batch(rng.integers(0, len(tensors), size=config.batch_size))
+        next_states = batch["next_states"].numpy()
+        terminal = mdp.terminal[next_states]
+        sampled = sample_actions(policy, np.where(terminal, mdp.nonterminal_states[0], next_states), rng)
+        next_actions = torch.as_tensor(np.where(terminal, next_states, sampled), dtype=torch.int64)
+        td_update(critic, target, optimizer, batch, embedding[next_actions], mdp.gamma, config.tau)
+    return critic_matrix(critic, mdp)
+
+
 @dataclasses.dataclass
 class ToyValidation:
     """The diagnostic and the exact values for the O2O and CFP starting critics of one toy run.
 
-    :param table: the diagnostic's metrics (critics ``o2o``, ``cfp``; gap ``o2o - cfp``)
+    :param table: the diagnostic's metrics (critics ``o2o``, ``cfp``, ``warmup``; gaps ``o2o - cfp`` and
+        ``o2o - warmup``)
     :param exact: :func:`exact_errors` of both critics
     :param rmse_all_edges: the toy experiment's own metric (unweighted RMSE to Q^pi_on over all edges)
     :param settings: episodes, cap, seeds, truncation rule
@@ -221,23 +270,36 @@ def toy_validation(
     diagnostic_seed: int = 1,
     tail_tol: float = 0.05,
     n_bootstrap: int = 1000,
+    warmup_updates: int | None = None,
 ) -> tuple[ToyValidation, Any]:
     """Run the toy pipeline and the diagnostic on its O2O and CFP critics against pi_hat_on.
 
-    :param config: toy settings (their ``online_updates`` decide whether the critics are the starting ones)
+    :param config: toy settings (their ``online_updates`` decide whether the O2O/CFP critics are the starting ones)
     :param seed: seed of the toy pipeline
     :param n_episodes: diagnostic episodes
     :param max_length: diagnostic episode cap
     :param diagnostic_seed: seed of the diagnostic's rollouts and bootstrap
     :param tail_tol: truncation rule
     :param n_bootstrap: episode resamples
+    :param warmup_updates: TD updates of the ``warmup`` critic (default: ``config.offline_critic_updates``, the
+        offline critic's budget, so that the two differ only in the actor of the TD target)
     :return: (the validation record, the toy pipeline's :class:`~sb3_cfp.toy.experiment.SeedResult`)
     """
+    import torch
+
     from sb3_cfp.toy.experiment import run_seed
     from sb3_cfp.toy.mdp import PAPER_MDP
+    from sb3_cfp.toy.networks import Critic
 
     result = run_seed(config, seed)
     critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}
+    # The reference: a fresh critic warmed up on D_off for pi_hat_on (a new initialisation, so that it exists
+    # whether or not the arms have trained online).
+    torch.manual_seed(10_000 + seed)
+    fresh = Critic(PAPER_MDP.n_states, hidden_dim=config.critic_hidden_dim).state_dict()
+    n_warmup = config.offline_critic_updates if warmup_updates is None else warmup_updates
+    critics["warmup"] = warmup_critic(PAPER_MDP, config, fresh, result.pi_hat_on, n_warmup, seed=10_000 + seed)
+    gaps = (("o2o", "cfp"), ("o2o", "warmup"))
     rng = np.random.default_rng(diagnostic_seed)
     table = toy_metrics(
         PAPER_MDP,
@@ -247,7 +309,7 @@ def toy_validation(
         max_length,
         rng,
         tail_tol,
-        gaps=(("o2o", "cfp"),),
+        gaps=gaps,
         n_bootstrap=n_bootstrap,
     )
     exact = exact_errors(PAPER_MDP, result.pi_hat_on, result.q_pi_on, critics, max_length, tail_tol)
@@ -260,6 +322,7 @@ def toy_validation(
         "diagnostic_seed": diagnostic_seed,
         "tail_tol": tail_tol,
         "online_updates": config.online_updates,
+        "warmup_updates": n_warmup,
     }
     return ToyValidation(table=table, exact=exact, rmse_all_edges=rmse, settings=settings), result
 
