@@ -223,6 +223,16 @@ def test_critic_mismatch_values_match_critic_on_rollout() -> None:
         assert np.all(np.abs(ep.actions) <= 1.0)
 
 
+def test_critic_mismatch_vec_env_splits_episodes() -> None:
+    model = ready(tiny_model("qc"))
+    env = DummyVecEnv([lambda: PointEnv(max_steps=2), lambda: PointEnv(max_steps=9)])
+    result = critic_mismatch(model, env, n_episodes=5, seed=0, min_remaining=0, n_bootstrap=20)
+    lengths = result.episodes["lengths"]
+    # env 0 runs (5 + 0) // 2 = 2 episodes, env 1 runs 3 (SB3's evaluate_policy split); stopping at the first 5
+    # completions would instead collect mostly the short episodes of env 0.
+    assert len(lengths) == 5 and sum(length <= 2 for length in lengths) == 2, lengths
+
+
 def test_critic_mismatch_reproducible_and_leaves_rng_alone() -> None:
     model = ready(tiny_model("fql"))
     np.random.seed(11)
@@ -297,6 +307,8 @@ def test_cli_bad_input(tmp_path, point_env_id, capsys) -> None:
     rc = main(["critic-mismatch", str(tmp_path / "cfp.zip"), "--env", point_env_id, "--min-remaining", "0"])
     assert rc == 2 and "no critic yet" in capsys.readouterr().err
     assert main(["critic-mismatch", str(tmp_path / "cfp.zip"), "--env", "NoSuchEnv-v9"]) == 2
+    assert main(["critic-mismatch", str(tmp_path / "cfp.zip"), "--env", point_env_id, "--algo", "qcfql"]) == 2
+    assert "saved by QCFQL_CFP, not QCFQL" in capsys.readouterr().err
 
 
 def test_infer_algorithm_from_zip(tmp_path) -> None:

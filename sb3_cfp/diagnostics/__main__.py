@@ -59,16 +59,25 @@ def _load_model(path: str | Path, algo: str | None = None, env: Any = None, **kw
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")
+    data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
     if algo is None:
-        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
         if data is None:
             raise ValueError(f"{str(path)!r} holds no SB3 data; pass --algo")
         algo = infer_algorithm(data)
-    if algo not in ALGORITHMS:
+    elif algo not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algo!r}; expected one of {sorted(ALGORITHMS)}")
+    else:
+        try:
+            saved = infer_algorithm(data or {})
+        except ValueError:
+            saved = None  # not identifiable: trust --algo
+        if saved is not None and saved != algo:
+            raise ValueError(
+                f"{str(path)!r} was saved by {ALGORITHMS[saved].__name__}, not {ALGORITHMS[algo].__name__}"
+            )
     try:
         return ALGORITHMS[algo].load(path, env=env, **kwargs)
-    except (KeyError, RuntimeError) as err:
+    except (KeyError, RuntimeError, TypeError, AttributeError) as err:
         raise ValueError(f"cannot load {str(path)!r} as {ALGORITHMS[algo].__name__}: {err}") from err
 
 

@@ -89,6 +89,8 @@ class CriticMismatchCallback(BaseCallback):
         ):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not 0.0 < tail_tol <= 1.0:
+            raise ValueError(f"tail_tol must lie in (0, 1], got {tail_tol}")
         if min_remaining is not None and min_remaining < 0:
             raise ValueError(f"min_remaining must be >= 0, got {min_remaining}")
         self.log_freq = int(log_freq)

@@ -383,7 +383,8 @@ def critic_mismatch(
 
     :param model: an sb3_cfp flow model with a trained critic (an O2O model after ``pretrain()``, a CFP model
         after its warm-up, any model online)
-    :param env: the env it acts in (an Env, a VecEnv or an env id); its spaces must equal the model's
+    :param env: the env it acts in (an Env, a VecEnv or an env id); its spaces must equal the model's. Use a
+        separate instance, not the model's training env: the rollouts reset it
     :param n_episodes: episodes to roll out (>= 1; the recommendation needs ``rule.min_episodes``)
     :param seed: seeds the env, the policy noise and the bootstrap (None: unseeded)
     :param tail_tol: truncation rule: use a pair only if the missing tail of its return weighs at most this,
