@@ -9,7 +9,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from scipy import stats
 from stable_baselines3.common.vec_env import DummyVecEnv
 from synthetic import PointEnv, make_dataset
 
@@ -83,6 +82,7 @@ def test_pair_starts_chunks_and_truncation() -> None:
 
 
 def test_weighted_spearman_equals_scipy_on_repeated_samples() -> None:
+    stats = pytest.importorskip("scipy.stats")
     rng = np.random.default_rng(0)
     q = rng.normal(size=40)
     g = np.round(rng.normal(size=40), 1)  # ties, as sparse rewards give

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import statistics
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -326,14 +327,7 @@ def _replicates(
     return out
 
 
-def _normal_cdf(x: np.ndarray | float) -> np.ndarray:
-    return 0.5 * (1.0 + np.vectorize(math.erf)(np.asarray(x, np.float64) / math.sqrt(2.0)))
-
-
-def _normal_ppf(p: float) -> float:
-    from scipy.special import ndtri
-
-    return float(ndtri(p))
+_NORMAL = statistics.NormalDist()
 
 
 def confidence_interval(
@@ -363,12 +357,13 @@ def confidence_interval(
     if method == "bca" and jack is not None and np.all(np.isfinite(jack)):
         below = (np.sum(boot < point) + 0.5 * np.sum(boot == point)) / boot.size
         if 0.0 < below < 1.0:
-            z0 = _normal_ppf(below)
+            z0 = _NORMAL.inv_cdf(below)
             dev = jack.mean() - jack
             denom = 6.0 * np.sum(dev**2) ** 1.5
             accel = float(np.sum(dev**3) / denom) if denom > 0 else 0.0
-            z = np.array([_normal_ppf(alpha), _normal_ppf(1.0 - alpha)])
-            levels = _normal_cdf(z0 + (z0 + z) / (1.0 - accel * (z0 + z)))
+            levels = np.array(
+                [_NORMAL.cdf(z0 + (z0 + z) / (1.0 - accel * (z0 + z))) for z in (_NORMAL.inv_cdf(a) for a in levels)]
+            )
     lo, hi = np.quantile(boot, np.clip(levels, 0.0, 1.0))
     return float(lo), float(hi)
 
