@@ -411,7 +411,11 @@ def critic_mismatch(
     min_rem = int(min_remaining) if min_remaining is not None else min_remaining_steps(gamma, tail_tol)
     limit = time_limit if time_limit is not None else env_time_limit(vec_env)
     with preserved_rng(seed, model.device):
-        episodes = rollout(model, vec_env, int(n_episodes), seed)
+        try:
+            episodes = rollout(model, vec_env, int(n_episodes), seed)
+        finally:
+            if isinstance(env, str):  # we made it
+                vec_env.close()
         reference = reference_policy(model, reference_steps, reference_batch_size) if reference_steps else None
         pairs = build_pairs(episodes, horizon, gamma, min_rem, limit)
         if len(pairs) == 0:
@@ -450,7 +454,7 @@ def critic_mismatch(
                 spearman_for=[],
             )
     recommendation = recommend(table, CRITIC, REFERENCE if reference is not None else None, rule)
-    env_id = _env_name(env, vec_env)
+    env_id = env if isinstance(env, str) else _env_name(env, vec_env)
     lengths = np.array([e.info.length for e in episodes])
     settings = {
         "algorithm": type(model).__name__,
@@ -466,6 +470,7 @@ def critic_mismatch(
         "tail_tol": float(tail_tol),
         "min_remaining": min_rem,
         "time_limit": limit,
+        "time_limit_used": _finite_or_none(infer_time_limit([e.info for e in episodes], limit)),
         "reference_steps": int(reference_steps),
         "n_bootstrap": int(n_bootstrap),
         "confidence": float(confidence),
@@ -510,9 +515,11 @@ def _critic_values(model: Any, reference: Any, pairs: PairBatch) -> tuple[dict[s
     return raw, table
 
 
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
 def _env_name(env: Any, vec_env: VecEnv) -> str:
-    if isinstance(env, str):
-        return env
     try:
         spec = vec_env.get_attr("spec")[0]
     except AttributeError:
