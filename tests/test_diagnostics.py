@@ -417,3 +417,19 @@ def test_toy_ci_coverage() -> None:
     critics = {"o2o": result.o2o.q, "cfp": result.cfp.q}
     cov = coverage(PAPER_MDP, result.pi_hat_on, result.q_pi_on, critics, 200, 200, 200, seed=3, n_bootstrap=500)
     assert min(cov.values()) >= 0.85, cov  # measured 0.89-0.97 (docs/diagnostics.md); pair resampling gives ~0.4
+
+
+@pytest.mark.slow
+def test_critic_mismatch_on_ogbench(ogbench_data_dir) -> None:
+    """The real-env path: an OGBench singletask env (500-step limit from its spec, success terminates)."""
+    from sb3_cfp import FQL
+
+    env_id = "cube-double-play-singletask-task2-v0"
+    model = FQL(
+        "MlpPolicy", env_id, dataset_kwargs={"dataset_dir": str(ogbench_data_dir)}, offline_steps=5, **TINY
+    ).pretrain()
+    result = critic_mismatch(model, env_id, n_episodes=2, seed=0, n_bootstrap=50, reference_steps=5)
+    assert result.settings["time_limit"] == 500 and result.settings["min_remaining"] == 299
+    assert np.all(result.pairs["time"] <= 500 - 299)  # the truncation rule, from the spec's time limit
+    assert result.all_pairs is not None and result.all_pairs.n_pairs > result.table.n_pairs
+    assert "reference" in result.table.estimates
