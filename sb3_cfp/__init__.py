@@ -24,6 +24,8 @@ _LAZY.update(
         "reset_critic_and_warmup": "sb3_cfp.common.callbacks",
         "Checkpoint": "sb3_cfp.common.callbacks",
         "PhaseEvalCallback": "sb3_cfp.common.callbacks",
+        "critic_mismatch": "sb3_cfp.diagnostics",
+        "CriticMismatchCallback": "sb3_cfp.diagnostics",
         "load": "sb3_cfp.loading",
         "load_checkpoint": "sb3_cfp.loading",
     }

@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from helpers import PointEnv, make_dataset
 from stable_baselines3.common.vec_env import DummyVecEnv
-from synthetic import PointEnv, make_dataset
 
 from sb3_cfp import ALGORITHMS
 from sb3_cfp.diagnostics import (
@@ -23,7 +23,7 @@ from sb3_cfp.diagnostics import (
     pair_starts,
     recommend,
 )
-from sb3_cfp.diagnostics.__main__ import infer_algorithm, main
+from sb3_cfp.diagnostics.__main__ import main
 from sb3_cfp.diagnostics.core import Episode, build_pairs, weighted_spearman
 from sb3_cfp.diagnostics.toy import VALIDATION_CONFIG, exact_errors, toy_metrics, toy_validation
 from sb3_cfp.toy.mdp import PAPER_MDP, epsilon_greedy_policy, policy_evaluation, value_iteration
@@ -309,21 +309,6 @@ def test_cli_bad_input(tmp_path, point_env_id, capsys) -> None:
     assert main(["critic-mismatch", str(tmp_path / "cfp.zip"), "--env", "NoSuchEnv-v9"]) == 2
     assert main(["critic-mismatch", str(tmp_path / "cfp.zip"), "--env", point_env_id, "--algo", "qcfql"]) == 2
     assert "saved by QCFQL_CFP, not QCFQL" in capsys.readouterr().err
-
-
-def test_infer_algorithm_from_zip(tmp_path) -> None:
-    from stable_baselines3.common.save_util import load_from_zip_file
-
-    for key in sorted(ALGORITHMS):
-        model = tiny_model(key)
-        stages = [model.pretrain_bc if model.paradigm == "cfp" else model.pretrain]
-        if model.paradigm == "cfp":
-            stages.append(model.reset_critic_and_warmup)
-        for stage in [lambda: None, *stages]:
-            stage()
-            model.save(tmp_path / "m.zip")
-            data, _, _ = load_from_zip_file(tmp_path / "m.zip")
-            assert infer_algorithm(data) == key, (key, model.phase)
 
 
 # ---------------------------------------------------------------------------- callback

@@ -11,74 +11,27 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from stable_baselines3.common.save_util import load_from_zip_file
-
-
-def infer_algorithm(data: dict[str, Any]) -> str:
-    """The RL Zoo key of the variant that saved ``data`` (the ``data`` entry of an SB3 zip).
-
-    SB3 zips do not store the algorithm class; the policy class names the family (FQL, QC, QCFQL, QCFQL-nstep),
-    and the phase flags the paradigm: an O2O model has no warm-up (``warmup_done`` is always True and
-    ``critic_reset_done`` always False), a CFP model is either before its warm-up (``warmup_done`` False) or has
-    reset its critic.
-
-    :param data: the dict returned by ``load_from_zip_file``
-    :return: a key of :data:`sb3_cfp.ALGORITHMS`
-    :raises ValueError: if the data do not identify a variant
-    """
-    from sb3_cfp import ALGORITHMS
-
-    policy_class = data.get("policy_class")
-    if not isinstance(policy_class, type) or "warmup_done" not in data or "critic_reset_done" not in data:
-        raise ValueError("the zip does not identify an sb3_cfp variant; pass --algo (one of the keys of ALGORITHMS)")
-    cfp = (not data["warmup_done"]) or bool(data["critic_reset_done"])
-    matches = [
-        key
-        for key, cls in ALGORITHMS.items()
-        if cls.policy_aliases.get("MlpPolicy") is policy_class and (cls.paradigm == "cfp") == cfp
-    ]
-    if len(matches) != 1:
-        raise ValueError(
-            f"cannot infer the algorithm from policy class {policy_class.__name__} "
-            f"(candidates {matches or 'none'}); pass --algo"
-        )
-    return matches[0]
-
 
 def _load_model(path: str | Path, algo: str | None = None, env: Any = None, **kwargs: Any) -> Any:
-    """Load a saved sb3_cfp model (to be replaced by ``sb3_cfp.load`` once it exists).
+    """Load a saved model with the class that saved it (:func:`sb3_cfp.load`); ``algo``, if given, must agree.
 
     :param path: the zip file
-    :param algo: RL Zoo key (``fql``, ``qcfql_cfp``, ...); None infers it with :func:`infer_algorithm`
+    :param algo: RL Zoo key (``fql``, ``qcfql_cfp``, ...), checked against the file's class; None: no check
     :param env: optional env passed to ``load``
     :param kwargs: other ``load`` arguments (e.g. ``dataset=...``)
-    :return: the model
+    :raises ValueError: for a missing file, an unknown key, a file of another class or not an sb3-cfp file
     """
-    from sb3_cfp import ALGORITHMS
+    import sb3_cfp
+    from sb3_cfp import registry
+    from sb3_cfp.common.checkpoints import checkpoint_class_name
 
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")
-    data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
-    if algo is None:
-        if data is None:
-            raise ValueError(f"{str(path)!r} holds no SB3 data; pass --algo")
-        algo = infer_algorithm(data)
-    elif algo not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algo!r}; expected one of {sorted(ALGORITHMS)}")
-    else:
-        try:
-            saved = infer_algorithm(data or {})
-        except ValueError:
-            saved = None  # not identifiable: trust --algo
-        if saved is not None and saved != algo:
-            raise ValueError(
-                f"{str(path)!r} was saved by {ALGORITHMS[saved].__name__}, not {ALGORITHMS[algo].__name__}"
-            )
-    try:
-        return ALGORITHMS[algo].load(path, env=env, **kwargs)
-    except (KeyError, RuntimeError, TypeError, AttributeError) as err:
-        raise ValueError(f"cannot load {str(path)!r} as {ALGORITHMS[algo].__name__}: {err}") from err
+    saved = checkpoint_class_name(path)  # a CheckpointError is a ValueError
+    if algo is not None and registry.entry(algo).class_name != saved:
+        raise ValueError(f"{str(path)!r} was saved by {saved}, not {registry.entry(algo).class_name}")
+    return sb3_cfp.load(path, env=env, **kwargs)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--episodes", type=int, default=20, help="episodes to roll out (default 20)")
     cm.add_argument("--seed", type=int, default=0, help="seed of env, policy noise and bootstrap (default 0)")
     cm.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
-    cm.add_argument("--algo", default=None, help="RL Zoo key of the variant (default: inferred from the zip)")
+    cm.add_argument("--algo", default=None, help="RL Zoo key of the variant, checked against the file (default: the file's class)")
     cm.add_argument("--tail-tol", type=float, default=0.05, help="truncation rule: gamma^remaining <= this")
     cm.add_argument("--min-remaining", type=int, default=None, help="truncation rule in steps (overrides)")
     cm.add_argument(

@@ -26,6 +26,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_cfp.common.networks import aggregate_q, polyak_update_, td_loss
 from sb3_cfp.diagnostics.core import (
     Episode,
     MetricTable,
@@ -90,7 +91,7 @@ def as_vec_env(env: gym.Env | VecEnv | str) -> VecEnv:
     :return: the VecEnv
     """
     if isinstance(env, str):
-        import sb3_cfp.envs  # noqa: F401  (registers the project's ids)
+        import sb3_cfp  # noqa: F401  (registers the project's ids)
 
         try:
             env = gym.make(env)
@@ -191,14 +192,6 @@ def rollout(model: Any, env: VecEnv, n_episodes: int, seed: int | None = None) -
     return episodes
 
 
-def _aggregate(q: th.Tensor, how: str) -> th.Tensor:
-    if how == "mean":
-        return q.mean(dim=0)
-    if how == "min":
-        return q.min(dim=0).values
-    raise ValueError(f"q_agg must be 'mean' or 'min', got {how!r}")
-
-
 @th.no_grad()
 def ensemble_values(critic: th.nn.Module, pairs: PairBatch, device: Any, batch: int = 4096) -> np.ndarray:
     """Every ensemble member's Q on the pairs.
@@ -217,22 +210,16 @@ def ensemble_values(critic: th.nn.Module, pairs: PairBatch, device: Any, batch: 
     return np.concatenate(parts, axis=1)
 
 
-def _td_step(
-    policy: Any, optimizer: th.optim.Optimizer, batch: Any, gamma: float, horizon: int, q_agg: str, tau: float
-) -> float:
-    """One critic-only TD update, the same loss as the model's critic loss (actor untouched)."""
+def _td_step(policy: Any, batch: Any, discount: float, q_agg: str, tau: float) -> float:
+    """One critic-only TD update with the model's own TD loss and update order (actor untouched)."""
     with th.no_grad():
         next_actions = policy.sample_chunks(batch.next_observations)
-        target_q = _aggregate(policy.critic_target(batch.next_observations, next_actions), q_agg)
-        target = batch.rewards + (gamma**horizon) * batch.masks * target_q
-    q = policy.critic(batch.observations, batch.actions.flatten(1))
-    loss = ((q - target.unsqueeze(0)).pow(2) * batch.valid[:, -1]).mean()
-    optimizer.zero_grad(set_to_none=True)
+    loss, _ = td_loss(policy.critic, policy.critic_target, batch, next_actions, discount, q_agg)
+    policy.critic_optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    with th.no_grad():  # the target moves toward the pre-update critic, as in the model's update
-        for p_target, p in zip(policy.critic_target.parameters(), policy.critic.parameters()):
-            p_target.lerp_(p, tau)
-    optimizer.step()
+    # the target moves toward the pre-update critic, as in the model's update
+    polyak_update_(list(policy.critic.parameters()), list(policy.critic_target.parameters()), tau)
+    policy.critic_optimizer.step()
     return float(loss.detach())
 
 
@@ -257,9 +244,16 @@ def reference_policy(model: Any, steps: int, batch_size: int | None = None) -> A
     policy.reset_critic()
     policy.set_training_mode(True)
     batch_size = int(batch_size or model.batch_size)
-    for _ in range(steps):
-        batch = model.replay_buffer.sample(batch_size, source="offline")
-        _td_step(policy, policy.critic_optimizer, batch, model.gamma, model.horizon, model.q_agg, model.tau)
+    buffer = model.replay_buffer
+    # Draw the batches from the global numpy generator (seeded by the caller), not from the run's own sampler,
+    # whose state is left as it was.
+    run_sampler, buffer.rng = buffer.rng, np.random.default_rng(np.random.randint(2**31 - 1))
+    try:
+        for _ in range(steps):
+            batch = buffer.sample(batch_size, source="offline")
+            _td_step(policy, batch, model.gamma**model.horizon, model.q_agg, model.tau)
+    finally:
+        buffer.rng = run_sampler
     policy.set_training_mode(False)
     return policy
 
@@ -503,13 +497,13 @@ def _critic_values(model: Any, reference: Any, pairs: PairBatch) -> tuple[dict[s
     q_agg = str(model.q_agg)
     members = ensemble_values(policy.critic, pairs, device)
     target_members = ensemble_values(policy.critic_target, pairs, device)
-    agg = _aggregate(th.as_tensor(members), q_agg).numpy()
-    target_agg = _aggregate(th.as_tensor(target_members), q_agg).numpy()
+    agg = aggregate_q(th.as_tensor(members), q_agg).numpy()
+    target_agg = aggregate_q(th.as_tensor(target_members), q_agg).numpy()
     raw = {CRITIC + "_members": members, TARGET + "_members": target_members, CRITIC: agg, TARGET: target_agg}
     table: dict[str, np.ndarray] = {CRITIC: agg, TARGET: target_agg}
     if reference is not None:
         ref_members = ensemble_values(reference.critic, pairs, device)
-        raw[REFERENCE] = table[REFERENCE] = _aggregate(th.as_tensor(ref_members), q_agg).numpy()
+        raw[REFERENCE] = table[REFERENCE] = aggregate_q(th.as_tensor(ref_members), q_agg).numpy()
     for i, row in enumerate(members):
         table[f"{CRITIC}[{i}]"] = row
     return raw, table
