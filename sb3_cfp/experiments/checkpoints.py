@@ -4,25 +4,28 @@ A checkpoint is a folder ``<phase index>-<phase>-<count>`` (e.g. ``2-online-0000
 steps), written under a temporary name and renamed when complete, so a run killed while saving leaves the
 previous checkpoint intact. It holds
 
-- ``model.zip``: ``model.save()`` (weights, optimiser states, phase and update counters);
-- ``rng.pt``: the torch, numpy and Python generator states, so that the offline phase and the warm-up continue
-  bit for bit as if the run had not stopped (they draw only from these generators);
+- ``model.zip``: ``model.save()``: weights, optimiser states, phase and update counters, and the random state
+  (torch, numpy and Python generators, the replay buffer's sampler) that ``sb3_cfp.load`` puts back, so that the
+  offline phase and the warm-up continue bit for bit as if the run had not stopped;
 - ``online_buffer.npz``: the filled rows of the online replay ring (online checkpoints only; the offline data
-  are reloaded from the dataset, not stored again).
+  are reloaded from the dataset, not stored again);
+- ``meta.json``: the phase and counters, and the run's records so far (evaluations, compute), saved together with
+  the model so that a resumed run continues its records from the same point.
 
 An online phase resumed from a checkpoint is not bit-identical to an uninterrupted one: the environment's
 simulator state cannot be saved, so the resumed run starts a new episode (the newest stored transition is marked
 as a time-limit truncation, so no action chunk spans the two episodes).
 
-These functions are the only place the experiments layer saves or loads a model (:func:`load_model`), so that the
-package-level loader and checkpoint callback can replace them in one place.
+Why not :class:`sb3_cfp.common.callbacks.Checkpoint`: the runner drives the phases itself (slices of
+``pretrain`` / ``reset_critic_and_warmup`` and one ``learn``), its records must be saved in the same atomic step
+as the model, and an online checkpoint here stores only the filled online rows, where ``save_replay_buffer`` pickles
+the whole buffer, offline dataset included. Loading goes through :func:`sb3_cfp.load` (:func:`load_model`).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import random
 import shutil
 import time
 from pathlib import Path
@@ -35,10 +38,10 @@ BUFFER_FIELDS: tuple[str, ...] = ("observations", "next_observations", "actions"
 
 
 def rng_state() -> dict[str, Any]:
-    """The states of the torch (CPU), numpy (global) and Python ``random`` generators."""
-    import torch as th
+    """The states of the torch, numpy (global) and Python ``random`` generators (the library's capture)."""
+    from sb3_cfp.common.checkpoints import capture_rng_state
 
-    return {"torch": th.get_rng_state(), "numpy": np.random.get_state(), "random": random.getstate()}
+    return capture_rng_state(None)
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
@@ -46,11 +49,9 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
     :param state: the saved states
     """
-    import torch as th
+    from sb3_cfp.common.checkpoints import restore_rng_state
 
-    th.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["random"])
+    restore_rng_state(state, None)
 
 
 def checkpoint_name(phase: str, count: int) -> str:
@@ -105,8 +106,6 @@ def save_checkpoint(model: Any, save_dir: str | Path, keep_last: int = 1, extra:
     :param extra: JSON data stored in the checkpoint's ``meta.json`` (the run's records so far)
     :return: the checkpoint folder
     """
-    import torch as th
-
     folder = Path(save_dir)
     folder.mkdir(parents=True, exist_ok=True)
     phase, count = _phase_count(model)
@@ -116,7 +115,6 @@ def save_checkpoint(model: Any, save_dir: str | Path, keep_last: int = 1, extra:
         shutil.rmtree(tmp)
     tmp.mkdir()
     model.save(tmp / "model.zip")
-    th.save(rng_state(), tmp / "rng.pt")
     if model.num_timesteps > 0:
         np.savez(tmp / "online_buffer.npz", **online_buffer_state(model.replay_buffer))
     meta = {
@@ -145,35 +143,38 @@ def read_meta(checkpoint: str | Path) -> dict[str, Any]:
 
 
 def load_model(path: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
-    """Load a saved model of variant ``algo`` (the one call to replace by the package-level loader).
+    """Load a saved model with :func:`sb3_cfp.load` (its random state included) and check it is of ``algo``.
 
     :param path: the ``.zip`` file
-    :param algo: RL Zoo key of the saved model's class
+    :param algo: RL Zoo key the saved model must belong to
     :param env: the environment to attach
     :param kwargs: attributes to set before the model is set up (SB3 ``load`` semantics)
+    :raises ValueError: when the file holds another variant
     """
     from sb3_cfp import registry
+    from sb3_cfp.loading import load
 
-    return registry.algorithm_class(algo).load(path, env=env, **kwargs)
+    model = load(path, env=env, **kwargs)
+    expected = registry.entry(algo).class_name
+    if type(model).__name__ != expected:
+        raise ValueError(f"{path} holds a {type(model).__name__} model, expected {expected} ({algo!r})")
+    return model
 
 
 def load_checkpoint(checkpoint: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
-    """Load a checkpoint: the model (with ``kwargs``), its online buffer rows, then the generator states.
+    """Load a checkpoint: the model (with ``kwargs`` and its saved random state), then its online buffer rows.
 
     :param checkpoint: the checkpoint folder
     :param algo: RL Zoo key of the saved model's class
     :param env: the environment to attach
     :param kwargs: attributes to set before the model is set up (SB3 ``load`` semantics)
     """
-    import torch as th
-
     folder = Path(checkpoint)
     model = load_model(folder / "model.zip", algo, env, **kwargs)
     buffer_file = folder / "online_buffer.npz"
     if buffer_file.is_file():
         with np.load(buffer_file) as data:
             restore_online_buffer(model.replay_buffer, {k: data[k] for k in data.files})
-    set_rng_state(th.load(folder / "rng.pt", weights_only=False))
     return model
 
 

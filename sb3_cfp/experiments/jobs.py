@@ -1,16 +1,17 @@
 """The two jobs of a grid, as one worker process runs them: a shared offline phase, and one run.
 
 - **pretrain** (one per pretraining key): build the model, run its offline phase with checkpoints, save the model
-  and the generator states at the end of the phase (``pretrained/<key>/model.zip`` and ``rng.pt``).
+  at the end of the phase (``pretrained/<key>/model.zip``; the file holds the random state of that moment).
 - **run**: load the shared pretrained model with the run's own post-offline settings (or, without reuse, build it
-  and run the offline phase here), restore the generator states, evaluate after the offline phase, run the CFP
+  and run the offline phase here) and with its saved random state, evaluate after the offline phase, run the CFP
   warm-up and evaluate again, then fine-tune online with an evaluation every ``evaluation.every`` env steps and a
   checkpoint every ``checkpoint_every`` env steps; write ``evaluations.json`` and the final model.
 
-Restoring the generator states saved at the end of the offline phase makes a run that reuses a checkpoint
-identical, bit for bit, to one that ran its own offline phase with the same seed: evaluations run inside
+Restoring the random state saved at the end of the offline phase (``sb3_cfp.load`` does: torch, numpy and Python
+generators and the replay buffer's sampler) makes a run that reuses a checkpoint identical, bit for bit, to one
+that ran its own offline phase with the same seed: evaluations run inside
 :func:`~sb3_cfp.experiments.evaluation.isolated_rng`, saving and loading are exact, and the offline data are
-reloaded deterministically (tested in ``tests/test_experiments.py``).
+reloaded deterministically (tested in ``tests/test_experiments_resume.py``).
 
 :func:`execute` never raises: a failure is recorded in the job's status file with its traceback and returned.
 """
@@ -123,9 +124,7 @@ def _attach_csv_logger(model: Any, folder: Path, attempt: int) -> None:
 
 
 def _save_model(model: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.zip")
-    model.save(tmp)
-    os.replace(tmp, path)
+    model.save(path)  # atomic (a temporary file renamed into place)
 
 
 def run_offline_phase(model: Any, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
@@ -158,9 +157,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
 
     :param job: ``{"job_id", "kind": "pretrain", "dir", "config", "shared_by"}``
     """
-    import torch as th
-
-    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta, rng_state, write_json
+    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta, write_json
     from sb3_cfp.experiments.grid import RunConfig
     from sb3_cfp.experiments.store import StatusFile, is_done
 
@@ -189,9 +186,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
             model = build_model(config, env)
         _attach_csv_logger(model, folder, status.attempt)
         run_offline_phase(model, checkpoint_dir, config.checkpoint_every, records)
-        _save_model(model, folder / "model.zip")
-        th.save(rng_state(), folder / ".rng.pt.tmp")
-        os.replace(folder / ".rng.pt.tmp", folder / "rng.pt")
+        _save_model(model, folder / "model.zip")  # with the random state at the end of the offline phase
         write_json(folder / "compute.json", records["compute"])
         status.data["compute"] = records["compute"]
         status.finish()
@@ -332,15 +327,7 @@ class _Run:
     # -------------------------------------------------------------------------------------------- phases
     def _start_model(self, env: Any, status: Any) -> None:
         """Resume from the newest checkpoint, else load the shared pretrained model, else pretrain here."""
-        import torch as th
-
-        from sb3_cfp.experiments.checkpoints import (
-            latest_checkpoint,
-            load_checkpoint,
-            load_model,
-            read_meta,
-            set_rng_state,
-        )
+        from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, load_model, read_meta
         from sb3_cfp.experiments.store import read_json
 
         config = self.config
@@ -355,8 +342,8 @@ class _Run:
             _attach_csv_logger(self.model, self.folder, status.attempt)
         elif pretrained is not None:
             folder = Path(pretrained)
+            # sb3_cfp.load puts back the random state saved at the end of the offline phase
             self.model = load_model(folder / "model.zip", config.algo, env, **load_kwargs(config))
-            set_rng_state(th.load(folder / "rng.pt", weights_only=False))
             info = read_json(folder / "pretrain.json")
             self.records["pretrained"]["shared_by"] = info.get("shared_by")
             self.records["compute"]["offline"] = {
