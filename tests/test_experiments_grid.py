@@ -177,5 +177,5 @@ def test_preset_warmup_ablations() -> None:
 
 def test_preset_cpu_small_is_small() -> None:
     g = load_grid(PRESETS / "cpu_small.yml")
-    assert len(g.runs) <= 8
+    assert len(g.runs) == 8
     assert all(r.kwargs["offline_steps"] <= 5000 and r.n_timesteps <= 5000 for r in g.runs)

@@ -52,6 +52,8 @@ class RunRecord:
     :param setting_label: ``default`` or the swept values
     :param offline: success rate at the end of the offline phase
     :param online: success rate of the last evaluation
+    :param offline_return: mean episode return at the end of the offline phase
+    :param online_return: mean episode return of the last evaluation
     :param curve: (online steps, success rate) points, starting at online step 0
     :param compute: the run's ``compute`` record
     :param pretrain_key: its pretraining key
@@ -63,6 +65,8 @@ class RunRecord:
     setting_label: str
     offline: float
     online: float
+    offline_return: float
+    online_return: float
     curve: tuple[tuple[int, float], ...]
     compute: dict[str, Any]
     pretrain_key: str
@@ -122,6 +126,8 @@ def read_run(path: str | Path) -> RunRecord:
         setting_label=data["setting_label"],
         offline=float(offline[-1]["success_rate"]),
         online=float(evaluations[-1]["success_rate"]),
+        offline_return=float(offline[-1]["return_mean"]),
+        online_return=float(evaluations[-1]["return_mean"]),
         curve=curve_points(evaluations),
         compute=data.get("compute", {}),
         pretrain_key=data.get("pretrain_key", ""),
@@ -305,7 +311,12 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
                 [
                     np.concatenate(
                         [
-                            np.asarray([[r.offline, r.online] for r in results.select(method, task)]),
+                            np.asarray(
+                                [
+                                    [r.offline, r.online, r.offline_return, r.online_return]
+                                    for r in results.select(method, task)
+                                ]
+                            ),
                             common_curve(results.select(method, task))[1],
                         ],
                         axis=1,
@@ -313,20 +324,22 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
                     for task in group
                 ],
                 axis=1,
-            )  # (seeds, tasks, 2 + steps)
+            )  # (seeds, tasks, 4 + steps)
             point, ci = interval(cube, lambda x: x.mean(axis=0).ravel(), reps, seed)
             point, low, high = (v.reshape(len(group), -1) for v in (point, ci[0], ci[1]))
             for i, task in enumerate(group):
                 per_task[task][method] = {
                     "seeds": list(seeds),
-                    "offline": {"mean": float(point[i, 0]), "ci": [float(low[i, 0]), float(high[i, 0])]},
-                    "online": {"mean": float(point[i, 1]), "ci": [float(low[i, 1]), float(high[i, 1])]},
+                    **{
+                        name: {"mean": float(point[i, j]), "ci": [float(low[i, j]), float(high[i, j])]}
+                        for j, name in enumerate(("offline", "online", "offline_return", "online_return"))
+                    },
                 }
                 curves[task][method] = {
                     "steps": list(steps),
-                    "mean": point[i, 2:].tolist(),
-                    "ci_low": low[i, 2:].tolist(),
-                    "ci_high": high[i, 2:].tolist(),
+                    "mean": point[i, 4:].tolist(),
+                    "ci_low": low[i, 4:].tolist(),
+                    "ci_high": high[i, 4:].tolist(),
                 }
     kept, dropped = complete_tasks(results, methods)
     aggregates: dict[str, Any] = {}
@@ -523,6 +536,26 @@ def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
         ]
         return "\n".join(lines) + "\n"
     return _markdown(header, rows)
+
+
+def return_table(report: dict[str, Any]) -> str:
+    """Mean episode return ``offline → online`` per task and method, with 95% CIs (markdown).
+
+    :param report: the result of :func:`analyse`
+    """
+    methods = report["methods"]
+    rows = []
+    for task in report["tasks"]:
+        cells = [task]
+        for method in methods:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                cells.append("--")
+                continue
+            fmt = lambda s: f"{s['mean']:.1f} [{s['ci'][0]:.1f}, {s['ci'][1]:.1f}]"  # noqa: E731
+            cells.append(f"{fmt(entry['offline_return'])} → {fmt(entry['online_return'])}")
+        rows.append(cells)
+    return _markdown(["Task", *[_method_header(m) for m in methods]], rows)
 
 
 def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
@@ -812,6 +845,9 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         "▲ / ▼: the CFP variant's final-success CI lies entirely above / below that of its O2O sibling.",
         "",
         per_task_table(report),
+        "Mean episode return, after offline pretraining → after online fine-tuning:",
+        "",
+        return_table(report),
     ]
     if report["aggregates"]:
         lines += [
