@@ -98,6 +98,10 @@ def test_tiny_grid_local_pool_run_report_and_rerun(ogbench_data_dir: Path, tmp_p
         f.relative_to(results / "runs").as_posix(): check_record(f, "cfp" if "_cfp" in str(f) else "o2o")
         for f in folders
     }
+    for folder in folders:  # each run in one worker process, with one torch thread and one BLAS thread
+        attempt = read_json(folder / "status.json")["attempts"][0]
+        assert attempt["torch_threads"] == 1 and attempt["openblas_num_threads"] == "1"
+    assert len({read_json(f / "status.json")["attempts"][0]["pid"] for f in folders}) <= 2  # the pool's 2 workers
     progress = read_json(results / "progress.json")
     assert progress["runs_done"] == 4 and progress["runs_failed"] == 0 and progress["jobs_running"] == 0
 

@@ -179,3 +179,25 @@ def test_preset_cpu_small_is_small() -> None:
     g = load_grid(PRESETS / "cpu_small.yml")
     assert len(g.runs) == 8
     assert all(r.kwargs["offline_steps"] <= 5000 and r.n_timesteps <= 5000 for r in g.runs)
+
+
+def test_show_lists_runs_and_shared_offline_phases(tmp_path: Path, capsys) -> None:
+    from sb3_cfp.experiments.__main__ import main
+
+    spec = grid(algorithms=["fql_cfp"], overrides={"warmup_steps": [0, 10]})
+    (tmp_path / "g.yml").write_text(yaml.safe_dump(spec))
+    assert main(["show", str(tmp_path / "g.yml")]) == 0
+    out = capsys.readouterr().out
+    assert "4 runs: 1 algorithms x 1 envs x 2 (algorithm, setting) pairs x 2 seeds" in out
+    assert "2 distinct offline phases" in out and out.count(": 2 runs") == 2
+    (tmp_path / "bad.yml").write_text(yaml.safe_dump(grid(algorithms=["nope"])))
+    assert main(["show", str(tmp_path / "bad.yml")]) == 2
+    assert "unknown algorithm 'nope'" in capsys.readouterr().err
+
+
+def test_free_cores_is_within_the_affinity_mask() -> None:
+    import os
+
+    from sb3_cfp.experiments.runner import free_cores
+
+    assert 1 <= free_cores() <= len(os.sched_getaffinity(0))

@@ -24,7 +24,8 @@ def test_tiny_grid_on_a_local_ray_instance(ogbench_data_dir: Path, tmp_path: Pat
     for folder in run_folders(tmp_path / "res"):
         record = check_record(folder, "cfp" if "/fql_cfp/" in folder.as_posix() else "o2o")
         records[record["run_id"]] = record
-        assert read_json(folder / "status.json")["attempts"][0]["pid"] > 0
+        attempt = read_json(folder / "status.json")["attempts"][0]
+        assert attempt["torch_threads"] == 1 and attempt["omp_num_threads"] == "1" and attempt["pid"] > 0
     report = write_report(tmp_path / "res", tmp_path / "report", reps=200)
     for algo in ("fql", "fql_cfp"):
         runs = [r for r in records.values() if r["algo"] == algo]

@@ -40,6 +40,13 @@ def single_threaded() -> None:
     th.set_num_threads(1)
 
 
+def _note_threads(status: Any) -> None:
+    """Record the thread settings the job runs with in its status file."""
+    import torch as th
+
+    status.note(torch_threads=th.get_num_threads(), **{v.lower(): os.environ.get(v) for v in SINGLE_THREAD_ENV})
+
+
 def execute(job: dict[str, Any], dependency: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run one job; returns ``{"job_id", "kind", "status", "wall_s", "error"}`` and never raises.
 
@@ -173,6 +180,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         {"pretrain_key": key_hash, "pretrain_config": config.pretrain_config(), "shared_by": job["shared_by"]},
     )
     status.start()
+    _note_threads(status)
     try:
         env = make_env(config)
         checkpoint_dir = folder / "checkpoints"
@@ -438,6 +446,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         )
     status = StatusFile(run.folder / "status.json", config.config_hash, {"run_id": config.run_id})
     status.start()
+    _note_threads(status)
     try:
         run.run(status)
         status.finish()

@@ -424,7 +424,7 @@ def run_grid(
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     start = time.time()
-    root = claim(out, grid)
+    root = claim(Path(out).absolute(), grid)  # jobs get absolute paths (Ray workers need not share our cwd)
     with driver_lock(root):
         jobs, skipped = plan_jobs(grid, root)
         if backend == "local":
