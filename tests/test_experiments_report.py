@@ -30,7 +30,7 @@ def fake_results(root: Path, seeds: list[int], rng: np.random.Generator, skip: t
         phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(STEPS) - 1)
         steps = [0] * (len(phases) - len(STEPS) + 1) + STEPS[1:]
         evaluations = [
-            {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": -1.0}
+            {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": float(-100 * (1 - r))}
             for p, s, r in zip(phases, steps, rates)
         ]
         folder = run_dir(root, run)
@@ -69,6 +69,9 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
             entry = report["per_task"][task][algo]
             assert entry["offline"]["mean"] == pytest.approx(np.mean(offline))
             assert entry["online"]["mean"] == pytest.approx(np.mean(online))
+            returns = [r["evaluations"][-1]["return_mean"] for r in runs]
+            assert entry["online_return"]["mean"] == pytest.approx(np.mean(returns))
+            assert entry["online_return"]["ci"] == pytest.approx([min(returns), max(returns)])
             # two seeds: the bootstrap means are a, (a+b)/2 or b, so the 95% percentile CI is [min, max]
             assert entry["online"]["ci"] == pytest.approx([min(online), max(online)])
             assert entry["offline"]["ci"] == pytest.approx([min(offline), max(offline)])
