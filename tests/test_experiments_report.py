@@ -121,3 +121,11 @@ def test_report_of_an_empty_or_foreign_directory(tmp_path: Path) -> None:
     claim(tmp_path / "res", load_grid({"algorithms": ["fql"], "envs": [TASKS[0]], "seeds": 1}))
     with pytest.raises(ValueError, match="has no finished run"):
         write_report(tmp_path / "res", tmp_path / "rep")
+
+
+def test_a_damaged_record_is_listed_not_fatal(tmp_path: Path) -> None:
+    fake_results(tmp_path / "res", [0, 1], np.random.default_rng(2))
+    damaged = f"fql_cfp/{TASKS[0]}/default/seed1"
+    (tmp_path / "res" / "runs" / damaged / "evaluations.json").write_text("{")
+    results = load_results(tmp_path / "res")
+    assert len(results.runs) == 11 and "unreadable evaluations.json: JSONDecodeError" in results.missing[damaged]

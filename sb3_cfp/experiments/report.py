@@ -195,7 +195,10 @@ def load_results(results_dir: str | Path) -> Results:
         if status.get("status") != "done" or status.get("config_hash") != entry["config_hash"]:
             missing[entry["run_id"]] = status.get("error") or status.get("status", "not started")
             continue
-        runs.append(read_run(path))
+        try:
+            runs.append(read_run(path))
+        except (OSError, ValueError, KeyError) as exc:  # a damaged record is reported, not fatal
+            missing[entry["run_id"]] = f"unreadable evaluations.json: {type(exc).__name__}: {exc}"
     return Results(manifest.get("name", root.name), runs, missing)
 
 
