@@ -201,3 +201,9 @@ def test_free_cores_is_within_the_affinity_mask() -> None:
     from sb3_cfp.experiments.runner import free_cores
 
     assert 1 <= free_cores() <= len(os.sched_getaffinity(0))
+
+
+def test_preset_cpu_lift_scripted_shares_offline_phases() -> None:
+    g = load_grid(PRESETS / "cpu_lift_scripted.yml")
+    assert len(g.runs) == 6 and len(g.pretrain_groups()) == 4
+    assert all(r.kwargs["dataset"].endswith("lift_scripted.hdf5") for r in g.runs)
