@@ -291,6 +291,10 @@ class _Run:
 
     # -------------------------------------------------------------------------------------------- records
     def evaluate(self, phase: str) -> None:
+        """Evaluate now, append the entry to the records and write ``evaluations.json``.
+
+        :param phase: the phase that has just run ('offline', 'warmup' or 'online')
+        """
         model = self.model
         result = self.evaluator.evaluate(model)
         compute = self.records["compute"].setdefault("evaluation", {"wall_s": 0.0, "count": 0})
@@ -309,9 +313,14 @@ class _Run:
         self._write_records()
 
     def has_evaluation(self, phase: str) -> bool:
+        """Whether the records hold an evaluation of ``phase``.
+
+        :param phase: 'offline', 'warmup' or 'online'
+        """
         return any(e["phase"] == phase for e in self.records["evaluations"])
 
     def checkpoint(self) -> None:
+        """Save an online checkpoint with the records so far."""
         from sb3_cfp.experiments.checkpoints import save_checkpoint
 
         self._account_online()
@@ -368,6 +377,7 @@ class _Run:
             self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
 
     def _warmup(self) -> None:
+        """The CFP warm-up in slices of ``checkpoint_every`` updates, with a checkpoint after each slice."""
         from sb3_cfp.experiments.checkpoints import save_checkpoint
 
         model, every = self.model, self.config.checkpoint_every
@@ -382,6 +392,10 @@ class _Run:
                 save_checkpoint(model, self.checkpoint_dir, extra=self.records)
 
     def run(self, status: Any) -> None:
+        """Everything after the offline phase (and the offline phase itself without reuse).
+
+        :param status: the run's status file
+        """
         from sb3_cfp.experiments.evaluation import Evaluator
 
         config = self.config
