@@ -91,8 +91,14 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
     o2o = np.array([[r["evaluations"][-1]["success_rate"] for r in _runs(truth, "fql", t)] for t in TASKS])
     direct = np.mean([np.mean((x[:, None] > y[None]) + 0.5 * (x[:, None] == y[None])) for x, y in zip(cfp, o2o)])
     assert report["probability_of_improvement"]["fql_cfp > fql"]["point"] == pytest.approx(direct)
-    # the markdown and LaTeX tables print these numbers
+    # the markdown and LaTeX tables print these numbers, each in its column
     text = (tmp_path / "rep" / "report.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| FQL-CFP | ") and line.count("[") == 4)
+    agg = report["aggregates"]["fql_cfp"]
+    expected = [agg[field][metric] for metric in ("iqm", "mean") for field in ("offline", "online")]
+    assert [cell.split(" [")[0] for cell in row.strip("| ").split(" | ")[1:]] == [
+        f"{100 * v['point']:.1f}" for v in expected
+    ]
     entry = report["per_task"][TASKS[0]]["fql_cfp"]
     cell = f"{100 * entry['offline']['mean']:.1f} [{100 * entry['offline']['ci'][0]:.1f}, "
     assert cell in text and "FQL-CFP" in text and "FQL-O2O" in text

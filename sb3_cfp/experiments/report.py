@@ -575,7 +575,7 @@ def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
             for field in ("offline", "online"):
                 value = entry[field][metric]
                 cells.append(f"{_pct(value['point'])} [{_pct(value['ci'][0])}, {_pct(value['ci'][1])}]")
-        rows.append([cells[0], cells[1], cells[3], cells[2], cells[4]])
+        rows.append(cells)  # IQM offline, IQM online, mean offline, mean online: the header order
     if latex:
         lines = [
             "\\begin{tabular}{lcccc}",
