@@ -628,7 +628,7 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
     tasks = report["tasks"]
     cols = min(4, len(tasks))
     rows = math.ceil(len(tasks) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(max(4.2 * cols, 7.0), 3.2 * rows + 0.6), squeeze=False)
     for ax, task in zip(axes.flat, tasks):
         methods = list(report["curves"][task])
         for method in methods:
@@ -649,8 +649,8 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
         ax.set_ylim(-0.02, 1.02)
     for ax in list(axes.flat)[len(tasks) :]:
         ax.axis("off")
-    _legend(fig, report["methods"])
-    fig.tight_layout(rect=(0, 0, 1, 0.92))
+    legend_rows = _legend(fig, report["methods"], columns=2 if cols == 1 else 4)
+    fig.tight_layout(rect=(0, 0, 1, 1 - (0.07 * legend_rows + 0.02) * 3.8 / (3.2 * rows + 0.6)))
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
@@ -745,15 +745,17 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) 
             ticklabelsize="small",
         )
     left.set_ylim(-0.02, 1.02)
-    _axis_legend(left, methods, colors, [m.partition(" ")[2] or "default" for m in methods])
+    _axis_legend(left, methods, colors, [_setting_name(m) for m in methods])
     points = [report["aggregates"][m]["online"]["iqm"] for m in methods]
     y = np.arange(len(methods))
     centre = np.array([p["point"] for p in points])
     low = centre - np.array([p["ci"][0] for p in points])
     high = np.array([p["ci"][1] for p in points]) - centre
-    right.barh(y, centre, xerr=[low, high], color=[colors[m] for m in methods], alpha=0.8, capsize=3)
-    right.set_yticks(y, [m.partition(" ")[2] or "default" for m in methods], fontsize="small")
-    right.set_xlim(0, 1.02)
+    for i, method in enumerate(methods):
+        right.errorbar(centre[i], y[i], xerr=[[low[i]], [high[i]]], fmt="o", color=colors[method], capsize=4, lw=2)
+    right.set_yticks(y, [_setting_name(m) for m in methods], fontsize="small")
+    right.set_ylim(-0.5, len(methods) - 0.5)
+    right.set_xlim(-0.02, 1.02)
     right.set_xlabel("final IQM success (95% CI)")
     fig.suptitle(display_name(algo))
     fig.tight_layout()
@@ -775,12 +777,19 @@ def _axis_legend(ax: Any, methods: Sequence[str], colors: dict[str, Any], labels
     ax.legend(handles, labels, fontsize="small", loc="best")
 
 
-def _legend(fig: Any, methods: Sequence[str]) -> None:
+def _legend(fig: Any, methods: Sequence[str], columns: int = 4) -> int:
+    """A figure legend above the panels; returns its number of rows."""
     from matplotlib.lines import Line2D
 
     colors = _colors(methods)
     handles = [Line2D([0], [0], color=colors[m], lw=2) for m in methods]
-    fig.legend(handles, [_method_header(m) for m in methods], loc="upper center", ncol=min(4, len(methods)))
+    ncol = max(1, min(columns, len(methods)))
+    fig.legend(handles, [_method_header(m) for m in methods], loc="upper center", ncol=ncol, fontsize="small")
+    return math.ceil(len(methods) / ncol)
+
+
+def _setting_name(method: str) -> str:
+    return method.partition(" ")[2].strip("[]") or "default"
 
 
 def ablation_algorithms(report: dict[str, Any]) -> list[str]:
