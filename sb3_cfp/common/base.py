@@ -14,6 +14,7 @@ only its actor objective.
 
 from __future__ import annotations
 
+import inspect
 import io
 import os
 import pathlib
@@ -52,10 +53,12 @@ from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import (
     check_count,
     check_env_id,
+    check_no_memory_optimisation,
     check_offline_ratio,
     check_positive_real,
     check_q_agg,
     check_real,
+    check_replay_buffer_class,
 )
 from sb3_cfp.datasets import DatasetRef, check_spaces
 
@@ -64,6 +67,18 @@ SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
 
 class DivergenceError(RuntimeError):
     """Training produced a non-finite loss or gradient; the update was not applied."""
+
+
+def base_arguments(arguments: dict[str, Any]) -> dict[str, Any]:
+    """The arguments of :meth:`FlowOffPolicyAlgorithm.__init__` among a subclass constructor's ``locals()``.
+
+    Algorithm constructors list every argument explicitly (as SB3's do, for IDEs and autodoc) and pass the shared
+    ones on with ``super().__init__(**base_arguments(locals()))``.
+
+    :param arguments: ``locals()`` of the subclass's ``__init__``
+    """
+    names = inspect.signature(FlowOffPolicyAlgorithm.__init__).parameters
+    return {name: value for name, value in arguments.items() if name in names and name != "self"}
 
 
 class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -101,7 +116,12 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param divergence_guard: stop with a :class:`DivergenceError` (naming the phase, the update and the loss term)
         as soon as a loss or the gradient norm is not finite, before the update is applied
     :param action_noise: optional extra exploration noise (the references use none)
-    :param policy_kwargs: extra policy arguments (``net_arch``, ``n_critics``, ...)
+    :param replay_buffer_class: a :class:`~sb3_cfp.common.buffers.ChunkReplayBuffer` subclass (None: that class)
+    :param replay_buffer_kwargs: extra keyword arguments of the replay buffer (``horizon``, ``gamma`` and
+        ``offline_ratio`` are the algorithm's)
+    :param optimize_memory_usage: must be False: the chunk sampler needs ``next_observations`` stored apart
+    :param policy_kwargs: extra policy arguments (``net_arch`` as a list or ``dict(pi=[...], qf=[...])``,
+        ``n_critics``, ...)
     :param stats_window_size: SB3 episode statistics window
     :param tensorboard_log: tensorboard log directory
     :param verbose: 0, 1 (info) or 2 (debug)
@@ -120,11 +140,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self,
         policy: str | type[FlowPolicy],
         env: GymEnv | str,
-        dataset: Any = None,
-        dataset_kwargs: dict[str, Any] | None = None,
-        offline_steps: int = 1_000_000,
-        warmup_steps: int | None = None,
-        warmup_q_loss: bool = True,
         learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 0,
@@ -133,6 +148,23 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         gamma: float = 0.99,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ChunkReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
+        dataset: Any = None,
+        dataset_kwargs: dict[str, Any] | None = None,
+        offline_steps: int = 1_000_000,
+        warmup_steps: int | None = None,
+        warmup_q_loss: bool = True,
         horizon: int | None = None,
         flow_steps: int | None = None,
         q_agg: str = "mean",
@@ -140,14 +172,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
-        action_noise: ActionNoise | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
     ) -> None:
         self.env_id = check_env_id(env) if isinstance(env, str) else None
         super().__init__(
@@ -162,7 +186,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             train_freq=train_freq,
             gradient_steps=gradient_steps,
             action_noise=action_noise,
-            replay_buffer_class=ChunkReplayBuffer,
+            replay_buffer_class=check_replay_buffer_class(replay_buffer_class),
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=check_no_memory_optimisation(optimize_memory_usage),
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -199,6 +225,11 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.divergence_guard = bool(divergence_guard)
         self.offline_shard = 0
         self.policy_kwargs.update(horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg)
+        owned = sorted({"horizon", "gamma", "offline_ratio"} & set(self.replay_buffer_kwargs))
+        if owned:
+            raise ValueError(
+                f"set {owned} on the algorithm, not in replay_buffer_kwargs (the buffer gets them from it)"
+            )
         self.replay_buffer_kwargs.update(horizon=self.horizon, gamma=self.gamma, offline_ratio=self.offline_ratio)
         self.phase_state = PhaseState(first_phase(self.paradigm, self.offline_steps))
         self._rollout_queue: ActionQueue | None = None

@@ -25,14 +25,42 @@ from sb3_cfp.common.validation import check_count, check_q_agg
 DEFAULT_ARCH = [512, 512, 512, 512]
 
 
+def _widths(name: str, value: object) -> list[int]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ValueError(f"{name} must be a non-empty list of hidden widths, got {value!r}")
+    return [check_count(f"{name} width", width, 1) for width in value]
+
+
+def split_net_arch(
+    net_arch: list[int] | dict[str, list[int]] | None, critic_arch: list[int] | None = None
+) -> tuple[list[int], list[int]]:
+    """``(actor widths, critic widths)`` from a list (both) or SB3's ``dict(pi=[...], qf=[...])``.
+
+    :param net_arch: a list, a dict with keys ``pi`` and/or ``qf``, or None (4 x 512)
+    :param critic_arch: the critic's widths given apart (only with a list ``net_arch``)
+    :raises ValueError: for unknown keys, empty or non-positive widths, or both a dict and ``critic_arch``
+    """
+    if isinstance(net_arch, dict):
+        unknown = sorted(set(net_arch) - {"pi", "qf"})
+        if unknown:
+            raise ValueError(f"net_arch dict takes the keys 'pi' (actors) and 'qf' (critic), got {unknown}")
+        if critic_arch is not None:
+            raise ValueError("pass the critic's widths either as net_arch=dict(qf=...) or as critic_arch, not both")
+        actor = _widths("net_arch['pi']", net_arch.get("pi", DEFAULT_ARCH))
+        return actor, _widths("net_arch['qf']", net_arch.get("qf", actor))
+    actor = _widths("net_arch", DEFAULT_ARCH if net_arch is None else net_arch)
+    return actor, _widths("critic_arch", actor if critic_arch is None else critic_arch)
+
+
 class FlowPolicy(BasePolicy):
     """Flow actor(s) + critic ensemble + target critic, with open-loop chunk execution in :meth:`predict`.
 
     :param observation_space: flat Box observation space
     :param action_space: Box action space of one primitive action (A dims)
     :param lr_schedule: learning-rate schedule (one value for actor and critic, as in the references)
-    :param net_arch: hidden widths of the actor networks (reference: 4 x 512)
-    :param critic_arch: hidden widths of the critic (default: ``net_arch``)
+    :param net_arch: hidden widths: a list for every network (reference: 4 x 512), or SB3's
+        ``dict(pi=[...], qf=[...])`` for the actor networks (BC flow, one-step policy) and the critic apart
+    :param critic_arch: hidden widths of the critic (default: ``net_arch``); not together with a ``dict`` net_arch
     :param n_critics: critic ensemble size E
     :param horizon: action chunk length h (the networks see ``D = h * A`` action dims)
     :param flow_steps: Euler steps K of the BC flow
@@ -51,7 +79,7 @@ class FlowPolicy(BasePolicy):
         observation_space: spaces.Space,
         action_space: spaces.Box,
         lr_schedule: Schedule,
-        net_arch: list[int] | None = None,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
         critic_arch: list[int] | None = None,
         n_critics: int = 2,
         horizon: int = 1,
@@ -73,8 +101,7 @@ class FlowPolicy(BasePolicy):
             raise TypeError(f"flow policies need a flat Box observation space, got {observation_space}")
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise TypeError(f"flow policies need a flat Box action space, got {action_space}")
-        self.net_arch = list(DEFAULT_ARCH if net_arch is None else net_arch)
-        self.critic_arch = list(self.net_arch if critic_arch is None else critic_arch)
+        self.net_arch, self.critic_arch = split_net_arch(net_arch, critic_arch)
         self.n_critics = check_count("n_critics", n_critics, 1)
         self.horizon = check_count("horizon", horizon, 1)
         self.flow_steps = check_count("flow_steps", flow_steps, 1)

@@ -111,3 +111,29 @@ def check_env_id(env_id: str) -> str:
         close = [k for k in gym.registry if env_id.split("-")[0] in k][:8]
         raise ValueError(f"unknown env id {env_id!r}" + (f"; similar registered ids: {close}" if close else ""))
     return env_id
+
+
+def check_replay_buffer_class(cls: Any) -> Any:
+    """``replay_buffer_class``: None (the chunk buffer) or a subclass of it.
+
+    :param cls: the class
+    :raises TypeError: for any other class
+    """
+    from sb3_cfp.common.buffers import ChunkReplayBuffer
+
+    if cls is None:
+        return ChunkReplayBuffer
+    if not (isinstance(cls, type) and issubclass(cls, ChunkReplayBuffer)):
+        raise TypeError(f"flow algorithms need a ChunkReplayBuffer (sub)class as replay_buffer_class, got {cls!r}")
+    return cls
+
+
+def check_no_memory_optimisation(value: Any) -> bool:
+    """``optimize_memory_usage`` must be False.
+
+    :param value: the value
+    :raises ValueError: for True
+    """
+    if value:
+        raise ValueError("optimize_memory_usage=True is not supported: chunks need next_observations stored apart")
+    return False

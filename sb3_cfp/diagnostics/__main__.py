@@ -48,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--episodes", type=int, default=20, help="episodes to roll out (default 20)")
     cm.add_argument("--seed", type=int, default=0, help="seed of env, policy noise and bootstrap (default 0)")
     cm.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
-    cm.add_argument("--algo", default=None, help="RL Zoo key of the variant, checked against the file (default: the file's class)")
+    cm.add_argument(
+        "--algo", default=None, help="RL Zoo key of the variant, checked against the file (default: the file's class)"
+    )
     cm.add_argument("--tail-tol", type=float, default=0.05, help="truncation rule: gamma^remaining <= this")
     cm.add_argument("--min-remaining", type=int, default=None, help="truncation rule in steps (overrides)")
     cm.add_argument(

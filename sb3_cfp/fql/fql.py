@@ -23,9 +23,11 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import torch as th
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm
-from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
+from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import check_non_negative_real
@@ -39,7 +41,9 @@ class FQL(FlowOffPolicyAlgorithm):
     :param env: environment or env id
     :param alpha: distillation weight (reference default 10; paper: 300 cube/scene, 1000 puzzle, 10000 robomimic)
     :param normalize_q_loss: divide the Q-loss by ``stopgrad(mean |Q|)`` (FQL option, off in the papers)
-    :param kwargs: see :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`
+
+    Every other argument is :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`'s: SB3's, in SB3's order, then
+    the offline-to-online ones (keyword only).
     """
 
     policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": FQLPolicy}
@@ -49,14 +53,45 @@ class FQL(FlowOffPolicyAlgorithm):
     def __init__(
         self,
         policy: str | type[FlowPolicy],
-        env: Any,
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ChunkReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
+        dataset: Any = None,
+        dataset_kwargs: dict[str, Any] | None = None,
+        offline_steps: int = 1_000_000,
+        warmup_steps: int | None = None,
+        warmup_q_loss: bool = True,
+        horizon: int | None = None,
+        flow_steps: int | None = None,
+        q_agg: str = "mean",
+        offline_ratio: float | None = None,
+        phase_log_interval: int = 1000,
+        offline_shard_interval: int | None = None,
+        divergence_guard: bool = True,
         alpha: float | None = None,
         normalize_q_loss: bool = False,
-        **kwargs: Any,
     ) -> None:
         self.alpha = check_non_negative_real("alpha", self.default_alpha if alpha is None else alpha)
         self.normalize_q_loss = bool(normalize_q_loss)
-        super().__init__(policy, env, **kwargs)
+        super().__init__(**base_arguments(locals()))
 
     def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         policy = self.policy

@@ -16,9 +16,11 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import torch as th
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm
-from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
+from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import check_count
@@ -31,17 +33,54 @@ class QC(FlowOffPolicyAlgorithm):
     :param policy: 'MlpPolicy' or a :class:`~sb3_cfp.qc.policies.QCPolicy` subclass
     :param env: environment or env id
     :param num_samples: best-of-N candidates N (the paper's task-specific hyperparameters table)
-    :param kwargs: see :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm` (default ``horizon=5``)
+
+    Every other argument is :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`'s (default ``horizon=5``).
     """
 
     policy_aliases: ClassVar[dict[str, type[FlowPolicy]]] = {"MlpPolicy": QCPolicy}
     default_horizon: ClassVar[int] = 5
 
-    def __init__(self, policy: str | type[FlowPolicy], env: Any, num_samples: int = 32, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        policy: str | type[FlowPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ChunkReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
+        dataset: Any = None,
+        dataset_kwargs: dict[str, Any] | None = None,
+        offline_steps: int = 1_000_000,
+        warmup_steps: int | None = None,
+        warmup_q_loss: bool = True,
+        horizon: int | None = None,
+        flow_steps: int | None = None,
+        q_agg: str = "mean",
+        offline_ratio: float | None = None,
+        phase_log_interval: int = 1000,
+        offline_shard_interval: int | None = None,
+        divergence_guard: bool = True,
+        num_samples: int = 32,
+    ) -> None:
         self.num_samples = check_count("num_samples", num_samples, 1)
-        policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
-        policy_kwargs["num_samples"] = self.num_samples
-        super().__init__(policy, env, policy_kwargs=policy_kwargs, **kwargs)
+        policy_kwargs = {**(policy_kwargs or {}), "num_samples": self.num_samples}
+        super().__init__(**base_arguments(locals()))
 
     def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         loss = flow_matching_loss(self.policy.actor_bc_flow, batch.observations, batch.actions.flatten(1), batch.valid)
