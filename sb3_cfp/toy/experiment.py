@@ -1,4 +1,6 @@
-"""The toy example's pipeline, O2O versus CFP, and its JSON record (appendix ``App:toy_exp``, ``fig:toy_exp``).
+"""The toy example's pipeline, O2O versus CFP, and its JSON record.
+
+Appendix "Toy Example" of the paper, and its figure "Critic calibration in the toy MDP".
 
 Per seed (:func:`run_seed`), following the appendix's "Implementation" steps:
 
@@ -16,7 +18,7 @@ Metric: RMSE between the critic and the exact Q^{pi_hat_on} over all valid edges
 Q^{pi_hat_on} (and Q^{pi_hat_off}) are exact policy evaluations (:func:`sb3_cfp.toy.mdp.policy_evaluation`) of the
 flow's destination probabilities, estimated from ``n_policy_noises`` noises per state.
 
-Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``), besides those recorded in
+Decisions on the points the appendix leaves open (Appendix "Toy Example" of the paper), besides those recorded in
 :mod:`sb3_cfp.toy.mdp` and :mod:`sb3_cfp.toy.networks`:
 
 * **Flow updates for pi_hat_off**: ``offline_flow_updates`` (default 500, the table's "Offline updates 500" read as
@@ -72,7 +74,8 @@ StateDict = dict[str, torch.Tensor]
 
 @dataclasses.dataclass(frozen=True)
 class ToyConfig:
-    """Settings of the toy example; the defaults are ``tab:toy_hyperparameters`` (plus the [OPEN] choices).
+    """Settings of the toy example; the defaults are the table "Hyperparameters of the toy example" (plus the
+    [OPEN] choices).
 
     :param batch_size: minibatch size of every update
     :param offline_episodes: episodes of D_off
@@ -397,7 +400,7 @@ def _silent(_: str) -> None:
 
 
 def run_seed(config: ToyConfig, seed: int, mdp: ToyMDP = PAPER_MDP, progress: Progress = _silent) -> SeedResult:
-    """Run the whole pipeline of ``App:toy_exp`` for one seed.
+    """Run the whole pipeline of Appendix "Toy Example" for one seed.
 
     :param config: the settings
     :param seed: seeds numpy (datasets, minibatches) and torch (initialisations, noises)

@@ -1,9 +1,10 @@
-"""The 16-state directed MDP of the paper's toy example (appendix ``App:toy_exp``), its exact values and datasets.
+"""The 16-state directed MDP of the paper's toy example (Appendix "Toy Example"), its exact values and datasets.
 
 numpy only. Everything here is tabular and exact:
 
-* the graph of ``tab:toy_transition_graph``, the rewards (terminals, base reward, hazards) and the edge costs of
-  ``tab:toy_shortcut_costs``, gamma = 0.97 (:class:`ToyMDP`, :data:`PAPER_MDP`);
+* the graph of the table "Possible transitions of the sixteen-state directed MDP", the rewards (terminals, base
+  reward, hazards) and the edge costs of
+  the table "Edge-specific costs", gamma = 0.97 (:class:`ToyMDP`, :data:`PAPER_MDP`);
 * Q* by value iteration (:func:`value_iteration`) and Q^pi of any stochastic policy by one linear solve over the
   valid edges (:func:`policy_evaluation`);
 * the data policies of the appendix (:func:`offline_policy`, :func:`epsilon_greedy_policy`, :func:`uniform_policy`,
@@ -15,7 +16,7 @@ Representation. An action at ``s`` *is* its destination ``s'`` (the dynamics are
 ``pi[s, s']`` whose mass lies on the valid successors; the rows of the terminals are all zero. Edge vectors follow
 the order of :attr:`ToyMDP.edges` (row-major over ``(s, s')``).
 
-Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``):
+Decisions on the points the appendix leaves open (Appendix "Toy Example" of the paper):
 
 * **Terminal-edge rewards.** A transition *into* state 0 or 15 receives only the terminal reward (-8 or +12), not
   the -0.05 base reward, the hazard penalty or an edge cost. This is the literal reading of "transitions into states
@@ -42,7 +43,7 @@ GAMMA: float = 0.97
 BAD_TERMINAL: int = 0
 GOOD_TERMINAL: int = 15
 
-#: ``tab:toy_transition_graph``: the directed successor sets N+(s).
+#: the table "Possible transitions of the sixteen-state directed MDP": the directed successor sets N+(s).
 PAPER_SUCCESSORS: tuple[tuple[int, ...], ...] = (
     (),
     (0, 2, 5, 9),
@@ -62,7 +63,7 @@ PAPER_SUCCESSORS: tuple[tuple[int, ...], ...] = (
     (),
 )
 
-#: ``tab:toy_shortcut_costs``: c(s, s'); every other edge costs 0.
+#: the table "Edge-specific costs": c(s, s'); every other edge costs 0.
 PAPER_EDGE_COSTS: dict[tuple[int, int], float] = {
     (1, 9): -0.70,
     (2, 11): +0.15,
@@ -83,11 +84,11 @@ PAPER_EDGE_COSTS: dict[tuple[int, int], float] = {
 
 @dataclasses.dataclass(frozen=True)
 class ToyMDP:
-    """A finite deterministic MDP whose actions are destination states (appendix ``App:toy_exp``).
+    """A finite deterministic MDP whose actions are destination states (Appendix "Toy Example").
 
     :param successors: N+(s) for every state; an empty tuple marks a terminal
     :param terminal_rewards: reward of a transition into each terminal state
-    :param edge_costs: the edge-specific costs c(s, s') (``tab:toy_shortcut_costs``)
+    :param edge_costs: the edge-specific costs c(s, s') (the table "Edge-specific costs")
     :param hazards: the hazard set H
     :param base_reward: reward of every transition into a nonterminal state
     :param hazard_penalty: added when the destination is a hazard
@@ -145,7 +146,8 @@ class ToyMDP:
         return r
 
 
-#: The MDP of the paper (``tab:toy_transition_graph``, ``tab:toy_shortcut_costs``).
+#: The MDP of the paper (its tables "Possible transitions of the sixteen-state directed MDP" and "Edge-specific
+#: costs").
 PAPER_MDP = ToyMDP()
 
 
@@ -195,7 +197,7 @@ def greedy_backup(mdp: ToyMDP, q: np.ndarray) -> np.ndarray:
 
 
 def value_iteration(mdp: ToyMDP, tol: float = 1e-13, max_iter: int = 100_000) -> np.ndarray:
-    """Exact Q* of the MDP by value iteration (used by the post-shift actor data, ``App:toy_exp``).
+    """Exact Q* of the MDP by value iteration (used by the post-shift actor data, Appendix "Toy Example").
 
     :param mdp: the MDP
     :param tol: stop when the sup-norm change of one sweep is below this
@@ -299,13 +301,13 @@ def _split_over(mask: np.ndarray) -> np.ndarray:
 
 
 def offline_policy(mdp: ToyMDP, greed: float = 0.985, attractor: int = BAD_TERMINAL) -> np.ndarray:
-    """The behaviour policy of D_off (``App:toy_exp``): attracted to the bad terminal.
+    """The behaviour policy of D_off (Appendix "Toy Example"): attracted to the bad terminal.
 
     For every nonterminal state, ``greed`` is split equally over the successors at the minimum shortest directed
     distance to ``attractor``, and ``1 - greed`` uniformly over all valid successors.
 
     :param mdp: the MDP
-    :param greed: "Offline-policy greed" of ``tab:toy_hyperparameters``
+    :param greed: "Offline-policy greed" of the table "Hyperparameters of the toy example"
     :param attractor: the state the policy heads to
     :return: (S, S) policy matrix
     """
@@ -316,7 +318,7 @@ def offline_policy(mdp: ToyMDP, greed: float = 0.985, attractor: int = BAD_TERMI
 
 
 def epsilon_greedy_policy(mdp: ToyMDP, q: np.ndarray, epsilon: float = 0.05, tie_atol: float = 1e-9) -> np.ndarray:
-    """Epsilon-greedy w.r.t. a Q matrix (D_actor uses it with the exact Q*, eps = 0.05; ``App:toy_exp``).
+    """Epsilon-greedy w.r.t. a Q matrix (D_actor uses it with the exact Q*, eps = 0.05; Appendix "Toy Example").
 
     :param mdp: the MDP
     :param q: (S, S) Q matrix
@@ -383,7 +385,7 @@ def sample_actions(policy: np.ndarray, states: np.ndarray, rng: np.random.Genera
 def sample_episodes(
     mdp: ToyMDP, policy: np.ndarray, n_episodes: int, max_length: int, rng: np.random.Generator
 ) -> Transitions:
-    """Roll out ``n_episodes`` episodes of ``policy`` (``App:toy_exp``, "Each dataset contains 35,000 episodes").
+    """Roll out ``n_episodes`` episodes of ``policy`` (Appendix "Toy Example", "Each dataset contains 35,000 episodes").
 
     Each episode starts from a uniformly drawn nonterminal state and ends at a terminal or after ``max_length``
     transitions; the truncated last transition is marked done (terminal in the TD mask).

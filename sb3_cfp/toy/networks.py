@@ -1,4 +1,4 @@
-"""The toy example's flow actor and critic, and their updates (appendix ``App:toy_exp``, ``tab:toy_hyperparameters``).
+"""The toy example's flow actor and critic, and their updates (Appendix "Toy Example" and its hyperparameters table).
 
 * :class:`FlowActor`: velocity field v_theta(s, x_t, t) over the 2-D normalised canvas coordinate of the destination,
   2 hidden layers of 128, trained with L_Flow (:func:`flow_matching_sum_loss`). Acting (:func:`flow_destinations`): 10
@@ -6,7 +6,7 @@
 * :class:`Critic`: one-hot state (16) concatenated with the 2-D destination embedding, one tanh hidden layer of 48,
   a scalar output; TD loss with a' ~ pi_hat(.|s') and a Polyak target, tau = 0.02 (:func:`td_update`).
 
-Decisions on the points the appendix leaves open (paper appendix ``App:toy_exp``):
+Decisions on the points the appendix leaves open (Appendix "Toy Example" of the paper):
 
 * **Optimiser**: Adam (PyTorch defaults besides the learning rate) for both networks.
 * **Actor activation and state encoding**: GELU (tanh approximation, as in the repo's FQL actors), no LayerNorm;
@@ -55,7 +55,7 @@ def one_hot(states: torch.Tensor, n_states: int) -> torch.Tensor:
 
 
 class FlowActor(nn.Module):
-    """Velocity field v_theta(s, x_t, t) of the flow policy (``App:toy_exp``, "Actor hidden widths [128, 128]").
+    """Velocity field v_theta(s, x_t, t) of the flow policy (Appendix "Toy Example", "Actor hidden widths [128, 128]").
 
     :param n_states: number of states (size of the one-hot state input)
     :param action_dim: dimension of the destination embedding
@@ -165,7 +165,7 @@ def flow_destinations(
     embedding: torch.Tensor,
     n_steps: int = 10,
 ) -> torch.Tensor:
-    """Sample pi_hat(.|s): integrate the flow from the given noise, clip, project (``App:toy_exp``).
+    """Sample pi_hat(.|s): integrate the flow from the given noise, clip, project (Appendix "Toy Example").
 
     :param actor: the velocity network
     :param states: (B,) int64 states

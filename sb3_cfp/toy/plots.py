@@ -1,4 +1,7 @@
-"""Figures of the toy example: RMSE curves (``fig:toy_exp``), Q heatmaps (``fig:toy_example_result``), the MDP graph.
+"""Figures of the toy example: RMSE curves, Q heatmaps and the MDP graph.
+
+The RMSE curves are the figure "Critic calibration in the toy MDP" of the paper; the heatmaps its toy example box
+(the Q-mismatch panel).
 
 matplotlib with the Agg backend only; every function reads the JSON-able numbers of
 :mod:`sb3_cfp.toy.experiment` and writes one PNG.
@@ -48,7 +51,8 @@ def mean_and_ci95(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_rmse_curves(steps: list[int], rmse: dict[str, np.ndarray], path: Path, title: str = "") -> None:
-    """RMSE to Q^{pi_hat_on} during online fine-tuning, mean over seeds with a 95% CI band (``fig:toy_exp``).
+    """RMSE to Q^{pi_hat_on} during online fine-tuning, mean over seeds with a 95% CI band (the figure "Critic
+    calibration in the toy MDP").
 
     :param steps: recorded update counts
     :param rmse: ``{"o2o": (n_seeds, n_steps), "cfp": (n_seeds, n_steps)}``
@@ -91,7 +95,8 @@ def _heatmap(
 def plot_q_heatmaps(
     q_off: np.ndarray, q_on: np.ndarray, q_o2o: np.ndarray, q_cfp: np.ndarray, path: Path, seed: int = 0
 ) -> None:
-    """The Q maps of ``fig:toy_example_result``: targets and critics (left), absolute differences (right).
+    """The Q maps of the toy example box (its Q-mismatch panel): targets and critics (left), absolute differences
+    (right).
 
     :param q_off: (S, S) offline target Q^{pi_hat_off}
     :param q_on: (S, S) online target Q^{pi_hat_on}
@@ -137,7 +142,8 @@ def _canvas_xy(state: int) -> tuple[float, float]:
 
 
 def plot_mdp_graph(mdp: ToyMDP, path: Path) -> None:
-    """The directed graph of ``tab:toy_transition_graph`` on the canvas, with hazards, terminals and edge costs.
+    """The directed graph of the table "Possible transitions of the sixteen-state directed MDP" on the canvas, with
+    hazards, terminals and edge costs.
 
     :param mdp: the MDP
     :param path: output PNG
