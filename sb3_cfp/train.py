@@ -11,7 +11,7 @@ For the eight variants, three defaults differ from RL Zoo's, and an explicit fla
 
 - ``--eval-freq 100000 --eval-episodes 50``: the paper's protocol (success rate over 50 stochastic episodes every
   100k online env steps; the evaluation callback of these runs acts stochastically);
-- ``--conf-file zoo_configs/<algo>.yml`` when that file exists in the source checkout (RL Zoo would look for
+- ``--conf-file <package>/zoo_configs/<algo>.yml``, the configs installed with sb3-cfp (RL Zoo would look for
   ``rl_zoo3/hyperparams/<algo>.yml``, which does not exist for these algorithms).
 
 The run uses :class:`~sb3_cfp.zoo.exp_manager.FlowExperimentManager`: offline / warm-up checkpoints every

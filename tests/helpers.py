@@ -102,7 +102,7 @@ def make_model(key: str, env=None, offline_steps: int = 6, warmup_steps: int = 4
 
 
 REPO = Path(__file__).resolve().parents[1]
-CONFIG_DIR = REPO / "zoo_configs"
+CONFIG_DIR = REPO / "sb3_cfp" / "zoo_configs"
 
 
 def read_zoo_yaml(algo: str) -> dict[str, Any]:

@@ -21,8 +21,8 @@ from sb3_cfp.zoo.tables import zoo_config
 
 
 def default_config_dir() -> Path:
-    """``zoo_configs/`` next to the package in a source checkout (it is not installed with the package)."""
-    return Path(__file__).resolve().parents[2] / "zoo_configs"
+    """``sb3_cfp/zoo_configs/``, installed with the package (a source checkout also links it as ``zoo_configs/``)."""
+    return Path(__file__).resolve().parents[1] / "zoo_configs"
 
 
 def _header(algo: str) -> str:
