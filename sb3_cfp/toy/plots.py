@@ -20,15 +20,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
 from matplotlib.patches import FancyArrowPatch  # noqa: E402
+from scipy.stats import t as student_t  # noqa: E402
 
 from sb3_cfp.toy.mdp import BAD_TERMINAL, CANVAS_SIDE, GOOD_TERMINAL, ToyMDP  # noqa: E402
-
-#: Two-sided 97.5% quantiles of Student's t for 1..30 degrees of freedom (beyond 30: the normal 1.96).
-_T_975 = (
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
-    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
-    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
-)  # fmt: skip
 
 #: Light gray (similar) to dark blue (different), as the paper's difference maps.
 DIFF_CMAP = LinearSegmentedColormap.from_list("gray_to_blue", ["#e9e9e9", "#9ecae1", "#2171b5", "#08306b"])
@@ -46,8 +40,7 @@ def mean_and_ci95(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = curves.mean(axis=0)
     if n < 2:
         return mean, np.zeros_like(mean)
-    t = _T_975[n - 2] if n - 1 <= len(_T_975) else 1.96
-    return mean, t * curves.std(axis=0, ddof=1) / math.sqrt(n)
+    return mean, float(student_t.ppf(0.975, n - 1)) * curves.std(axis=0, ddof=1) / math.sqrt(n)
 
 
 def plot_rmse_curves(steps: list[int], rmse: dict[str, np.ndarray], path: Path, title: str = "") -> None:

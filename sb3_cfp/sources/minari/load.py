@@ -163,7 +163,7 @@ def load_minari(
     obs_dim = spaces.flatdim(obs_space) if isinstance(obs_space, (spaces.Dict, spaces.Tuple, spaces.Box)) else None
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ARRAY_ORDER}
     episode_ids: list[int] = []
-    episodes = iter(mds.storage.get_episodes(mds.episode_indices))
+    episodes = mds.iterate_episodes()  # Minari's public API: EpisodeData records in index order
     index = 0
     while True:
         episode_id = int(mds.episode_indices[index]) if index < len(mds.episode_indices) else -1
@@ -181,16 +181,16 @@ def load_minari(
             ) from exc
         index += 1
         for field in ("observations", "actions", "rewards", "terminations", "truncations"):
-            if episode.get(field) is None:
+            if getattr(episode, field, None) is None:
                 raise DatasetError(f"{where}: missing field '{field}'")
-        rewards = np.asarray(episode["rewards"], dtype=np.float32).reshape(-1)
+        rewards = np.asarray(episode.rewards, dtype=np.float32).reshape(-1)
         length = rewards.shape[0]
         if length == 0:
             raise DatasetError(f"{where}: the episode has no steps")
-        obs = _flatten(obs_space, episode["observations"], length + 1, f"{where}: observations")
-        actions = _flatten(act_space, episode["actions"], length, f"{where}: actions")
-        terminated = np.asarray(episode["terminations"]).reshape(-1)
-        truncated = np.asarray(episode["truncations"]).reshape(-1)
+        obs = _flatten(obs_space, episode.observations, length + 1, f"{where}: observations")
+        actions = _flatten(act_space, episode.actions, length, f"{where}: actions")
+        terminated = np.asarray(episode.terminations).reshape(-1)
+        truncated = np.asarray(episode.truncations).reshape(-1)
         for name, flags in (("terminations", terminated), ("truncations", truncated)):
             if flags.shape != (length,):
                 raise DatasetError(f"{where}: '{name}' has shape {flags.shape}, expected ({length},) like 'rewards'")
