@@ -77,9 +77,19 @@ class FlowExperimentManager(ExperimentManager):
         result = super()._preprocess_hyperparams(hyperparams)
         if self.is_flow_algo:
             self.deterministic_eval = False  # the paper's protocol: stochastic evaluation episodes
+            if not self.monitor_kwargs and self._reports_success():
+                # the monitor CSVs then carry the success flag: rl_zoo3.plots.plot_train -y success reads it
+                self.monitor_kwargs = dict(info_keywords=("is_success",))
             if self._eval_env_kwargs_args is None:
                 self.eval_env_kwargs = self.env_kwargs
         return result
+
+    def _reports_success(self) -> bool:
+        """Whether the env is one of sb3-cfp's (OGBench, Robomimic), whose step info always holds ``is_success``."""
+        import gymnasium
+
+        spec = gymnasium.registry.get(self.env_name.gym_id)
+        return spec is not None and str(spec.entry_point).startswith("sb3_cfp.")
 
     def create_callbacks(self) -> None:
         """RL Zoo's callbacks, plus the phase runner and the CSV logger (flow algorithms only)."""
