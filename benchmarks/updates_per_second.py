@@ -1,30 +1,59 @@
-"""Gradient updates per second of every algorithm: O2O offline, CFP offline, online; and the CFP/O2O cost ratio.
+"""Gradient updates per second of every algorithm, per precision mode, measured paired in one process.
 
-Usage::
+For each algorithm family (FQL, QC, QCFQL, QCFQL-nstep) and each mode (``fp32`` eager, the default; ``bf16`` and
+``fp32`` with ``compile_update``; ...), one model per (family, paradigm, mode) is built at the requested sizes and
+its update timed in round-robin windows: every (mode, update) pair runs for ``--window-seconds`` in each of
+``--windows`` rounds, so that a disturbance of the machine hits all of them alike. Two updates are timed:
 
-    python benchmarks/updates_per_second.py                       # paper sizes: 4 x 512, batch 256
-    python benchmarks/updates_per_second.py --width 64 --depth 2 --batch 64 --steps 20 --algos fql qc
+- ``o2o``: the O2O offline update (critic + actor, the O2O class);
+- ``cfp``: the CFP offline update (actor only, no critic, the ``*_CFP`` class).
 
-Data are synthetic with OGBench cube-double dimensions (obs 37, action 5) so that no simulator or dataset is
-needed; the cost of an update does not depend on the values. Each measurement includes replay sampling
-(chunks of h) and is the best of ``--repeats`` timed blocks after ``--warmup`` untimed updates.
+The report gives, per mode: the median updates/s (and min..max over the windows), the speed-up over the first mode
+(the fp32 baseline by default) in the same windows, the CFP/O2O cost ratio (the time of a CFP offline update over
+the time of an O2O offline update, i.e. O2O rate / CFP rate), and the achieved GFLOP/s.
+
+FLOP model: matmul FLOPs only (2 * M * N * K per product, forward and backward), counted once per update type with
+``torch.utils.flop_counter`` on one eager fp32 update of the model; elementwise work (GELU, LayerNorm, Adam) is
+not counted. Achieved GFLOP/s = counted FLOPs * updates/s.
+
+Data are synthetic (obs 40, action 5 by default: the OGBench Scene / cube-double sizes) so that no simulator or
+dataset is needed; the cost of an update does not depend on the values. Every timed update includes replay
+sampling.
+
+Usage (on one pinned core; JAX-free, so ``taskset`` only isolates the run from other work)::
+
+    taskset -c 0 python benchmarks/updates_per_second.py --algos fql qcfql qc --modes fp32 bf16-compile
+    python benchmarks/updates_per_second.py --width 64 --depth 2 --batch 64 --windows 2 --window-seconds 1
+    python benchmarks/updates_per_second.py --device cuda --modes fp32 fp32-compile bf16-compile
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import statistics
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_cfp import ALGORITHMS
+from sb3_cfp import registry
 from sb3_cfp.datasets import OfflineDataset
+
+MODES: dict[str, dict[str, Any]] = {
+    "fp32": {},
+    "fp32-compile": {"compile_update": True},
+    "bf16": {"precision": "bf16"},
+    "bf16-compile": {"precision": "bf16", "compile_update": True},
+}
+"""Mode name -> constructor arguments (fused Adam is the default in every mode)."""
 
 
 class ShapeEnv(gym.Env):
@@ -43,115 +72,179 @@ class ShapeEnv(gym.Env):
 
 
 def synthetic_dataset(n: int, obs_dim: int, action_dim: int, episode_length: int = 1000) -> OfflineDataset:
+    """Random transitions with episode ends every ``episode_length`` rows.
+
+    :param n: transitions
+    :param obs_dim: observation features
+    :param action_dim: action features
+    :param episode_length: rows per episode
+    """
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(n, obs_dim)).astype(np.float32)
     return OfflineDataset(
         observations=obs,
         actions=rng.uniform(-1, 1, (n, action_dim)).astype(np.float32),
         rewards=-np.ones(n, np.float32),
-        next_observations=obs,
+        next_observations=np.roll(obs, -1, axis=0),
         terminals=(np.arange(n) % episode_length == episode_length - 1).astype(np.float32),
         masks=np.ones(n, np.float32),
         name="synthetic",
     )
 
 
-def time_updates(step, steps: int, warmup: int, repeats: int) -> float:
-    """Best updates/s over ``repeats`` blocks of ``steps`` calls of ``step`` (after ``warmup`` calls)."""
-    for _ in range(warmup):
-        step()
-    best = 0.0
-    for _ in range(repeats):
-        if th.cuda.is_available():
-            th.cuda.synchronize()
-        start = time.perf_counter()
-        for _ in range(steps):
-            step()
-        if th.cuda.is_available():
-            th.cuda.synchronize()
-        best = max(best, steps / (time.perf_counter() - start))
-    return best
+def build(family: str, paradigm: str, mode: str, args: argparse.Namespace, dataset: OfflineDataset) -> Any:
+    """A model of ``family`` in ``paradigm`` with the mode's options, its offline data loaded."""
+    cls = registry.sibling(family, paradigm).load()
+    kwargs: dict[str, Any] = dict(
+        dataset=dataset,
+        batch_size=args.batch,
+        policy_kwargs=dict(net_arch=[args.width] * args.depth, n_critics=2),
+        buffer_size=1000,
+        seed=0,
+        device=args.device,
+        **MODES[mode],
+    )
+    if family == "qc":
+        kwargs["num_samples"] = args.num_samples
+    if family != "fql":
+        kwargs["horizon"] = args.horizon
+    model = cls("MlpPolicy", ShapeEnv(args.obs_dim, args.action_dim), **kwargs)
+    model.ensure_offline_data()
+    return model
 
 
-def benchmark(algo: str, args: argparse.Namespace) -> dict[str, float]:
-    results = {}
-    for paradigm in ("o2o", "cfp"):
-        key = algo if paradigm == "o2o" else f"{algo}_cfp"
-        cls = ALGORITHMS[key]
-        kwargs = {"num_samples": args.num_samples} if algo == "qc" else {}
-        model = cls(
-            "MlpPolicy",
-            ShapeEnv(args.obs_dim, args.action_dim),
-            dataset=synthetic_dataset(args.dataset_size, args.obs_dim, args.action_dim),
-            offline_steps=10**9,
-            batch_size=args.batch,
-            policy_kwargs=dict(net_arch=[args.width] * args.depth),
-            device=args.device,
-            seed=0,
-            **kwargs,
+def count_flops(model: Any, critic: bool) -> float:
+    """Matmul FLOPs of one eager fp32 update of ``model`` (see the module docstring)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    batch = model.replay_buffer.sample(model.batch_size, source="offline")
+    with FlopCounterMode(display=False) as counter:
+        model._gradient_step(batch, critic=critic, q_loss=critic)
+    return float(counter.get_total_flops())
+
+
+def make_step(model: Any, critic: bool) -> Any:
+    def step() -> None:
+        batch = model.replay_buffer.sample(model.batch_size, source="offline")
+        model._gradient_step(batch, critic=critic, q_loss=critic)
+
+    return step
+
+
+def synchronize(device: str) -> None:
+    if device.startswith("cuda"):
+        th.cuda.synchronize()
+
+
+def benchmark(family: str, args: argparse.Namespace, dataset: OfflineDataset) -> dict[str, Any]:
+    """Paired round-robin windows over (mode, update type) for one family."""
+    steps: dict[tuple[str, str], Any] = {}
+    flops: dict[str, float] = {}
+    for mode in args.modes:
+        for update, paradigm in (("o2o", "o2o"), ("cfp", "cfp")):
+            model = build(family, paradigm, mode, args, dataset)
+            if update not in flops:
+                flops[update] = count_flops(build(family, paradigm, "fp32", args, dataset), critic=update == "o2o")
+            step = make_step(model, critic=update == "o2o")
+            start = time.perf_counter()
+            for _ in range(args.warmup):  # compilation (when asked) and warm-up
+                step()
+            synchronize(args.device)
+            print(f"  [{family} {mode} {update}] {args.warmup} warm-up updates: {time.perf_counter() - start:.1f} s")
+            steps[(mode, update)] = step
+    rates: dict[tuple[str, str], list[float]] = {key: [] for key in steps}
+    for window in range(args.windows):
+        for key, step in steps.items():
+            synchronize(args.device)
+            count, start = 0, time.perf_counter()
+            while time.perf_counter() - start < args.window_seconds or count < 2:
+                step()
+                count += 1
+            synchronize(args.device)
+            rates[key].append(count / (time.perf_counter() - start))
+        print(f"  [{family}] window {window + 1}/{args.windows}")
+    result: dict[str, Any] = {"flops": flops, "modes": {}}
+    base = {u: statistics.median(rates[(args.modes[0], u)]) for u in ("o2o", "cfp")}
+    for mode in args.modes:
+        row: dict[str, Any] = {}
+        for update in ("o2o", "cfp"):
+            values = rates[(mode, update)]
+            median = statistics.median(values)
+            row[update] = {
+                "median": median,
+                "min": min(values),
+                "max": max(values),
+                "windows": values,
+                "speedup": median / base[update],
+                "gflops": median * flops[update] / 1e9,
+            }
+        row["cfp_over_o2o_cost"] = row["o2o"]["median"] / row["cfp"]["median"]
+        result["modes"][mode] = row
+    return result
+
+
+def print_report(results: dict[str, Any], args: argparse.Namespace) -> None:
+    print(
+        f"\n{args.depth}x{args.width}, batch {args.batch}, obs {args.obs_dim}, action {args.action_dim}, "
+        f"h {args.horizon}, N {args.num_samples}; {th.get_num_threads()} torch thread(s); device {args.device}; "
+        f"modes {args.modes} (speed-up relative to {args.modes[0]}); {args.windows} windows x {args.window_seconds} s"
+    )
+    print("FLOP model: matmul FLOPs of one eager fp32 update (flop_counter); elementwise work not counted")
+    header = f"{'algorithm':<12} {'mode':<13} {'update':<5} {'upd/s':>8} {'min..max':>15} {'x base':>7} {'GFLOP/s':>8}"
+    print(header)
+    for family, result in results.items():
+        for mode, row in result["modes"].items():
+            for update in ("o2o", "cfp"):
+                r = row[update]
+                print(
+                    f"{family:<12} {mode:<13} {update:<5} {r['median']:>8.2f} {r['min']:>7.2f}..{r['max']:<7.2f} "
+                    f"{r['speedup']:>7.2f} {r['gflops']:>8.0f}"
+                )
+            print(f"{'':<12} {mode:<13} CFP/O2O cost ratio {row['cfp_over_o2o_cost']:.3f}")
+        print(
+            f"{'':<12} FLOPs per update: O2O {result['flops']['o2o'] / 1e9:.2f} GFLOP, "
+            f"CFP {result['flops']['cfp'] / 1e9:.2f} GFLOP"
         )
-        model.ensure_offline_data()
-        model.policy.set_training_mode(True)
-        critic = paradigm == "o2o"
-
-        def offline_step(model=model, critic=critic) -> None:
-            batch = model.replay_buffer.sample(model.batch_size, source="offline")
-            model._gradient_step(batch, critic=critic, q_loss=critic)
-
-        results[f"offline_{paradigm}"] = time_updates(offline_step, args.steps, args.warmup, args.repeats)
-        if paradigm == "o2o":
-            # online updates: full objective, batches from offline + online data
-            for _ in range(args.batch):
-                obs = np.zeros((1, args.obs_dim), np.float32)
-                model.replay_buffer.add(obs, obs, np.zeros((1, args.action_dim)), np.zeros(1), np.zeros(1), [{}])
-
-            def online_step(model=model) -> None:
-                batch = model.replay_buffer.sample(model.batch_size, source="all")
-                model._gradient_step(batch, critic=True, q_loss=True)
-
-            results["online"] = time_updates(online_step, args.steps, args.warmup, args.repeats)
-    results["cfp_over_o2o_offline_cost"] = results["offline_o2o"] / results["offline_cfp"]
-    return results
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--algos", nargs="+", default=["fql", "qc", "qcfql", "qcfql_nstep"])
+    parser.add_argument("--algos", nargs="+", default=list(registry.FAMILIES), choices=registry.FAMILIES)
+    parser.add_argument("--modes", nargs="+", default=["fp32", "bf16-compile"], choices=list(MODES))
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--depth", type=int, default=4)
     parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--num-samples", type=int, default=32, help="QC best-of-N")
-    parser.add_argument("--steps", type=int, default=20, help="updates per timed block")
-    parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--obs-dim", type=int, default=37)
+    parser.add_argument("--obs-dim", type=int, default=40)
     parser.add_argument("--action-dim", type=int, default=5)
-    parser.add_argument("--dataset-size", type=int, default=20_000)
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    parser.add_argument("--horizon", type=int, default=5)
+    parser.add_argument("--num-samples", type=int, default=32)
+    parser.add_argument("--windows", type=int, default=5)
+    parser.add_argument("--window-seconds", type=float, default=8.0)
+    parser.add_argument("--warmup", type=int, default=3, help="untimed updates first (they include compilation)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1: one core)")
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (TF32 matmuls are switched on for CUDA)")
+    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    rows = {}
-    header = f"{'algorithm':<12} {'O2O offline':>12} {'CFP offline':>12} {'online':>10} {'CFP/O2O cost':>13}"
-    print(f"updates/s, {args.depth}x{args.width}, batch {args.batch}, {args.threads} thread(s), device {args.device}")
-    print(header)
-    for algo in args.algos:
-        r = benchmark(algo, args)
-        rows[algo] = r
-        print(
-            f"{algo:<12} {r['offline_o2o']:>12.2f} {r['offline_cfp']:>12.2f} {r['online']:>10.2f} "
-            f"{r['cfp_over_o2o_offline_cost']:>13.3f}"
-        )
+    if args.device.startswith("cuda"):
+        th.backends.cuda.matmul.allow_tf32 = True
+        th.backends.cudnn.allow_tf32 = True
+    dataset = synthetic_dataset(20_000, args.obs_dim, args.action_dim)
+    results = {family: benchmark(family, args, dataset) for family in args.algos}
+    print_report(results, args)
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "args": {k: str(v) for k, v in vars(args).items()},
-            "machine": platform.platform(),
-            "processor": platform.processor(),
+        affinity = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+        record = {
+            "command": "python benchmarks/updates_per_second.py " + " ".join(sys.argv[1:]),
+            "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpu_affinity": affinity},
             "torch": th.__version__,
+            "torch_threads": th.get_num_threads(),
+            "load_average_at_end": os.getloadavg(),
+            "args": {k: str(v) for k, v in vars(args).items()},
+            "results": results,
         }
-        args.out.write_text(json.dumps({"meta": meta, "results": rows}, indent=2))
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(record, indent=2))
 
 
 if __name__ == "__main__":

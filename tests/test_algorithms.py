@@ -34,7 +34,7 @@ def _batch(model, n: int = 16) -> ChunkSamples:
 @pytest.mark.parametrize("key", Q_BACKPROP_KEYS)
 def test_actor_loss_sends_no_gradient_to_critic(key: str) -> None:
     model = make_model(key)
-    loss, info = model._actor_loss(_batch(model), q_loss=True)
+    loss, info = model._actor_loss(_batch(model), model._draw_noise(16, critic=True), q_loss=True)
     loss.backward()
     assert "q_loss" in info
     assert all(p.grad is None for p in model.policy.critic.parameters())
@@ -47,13 +47,14 @@ def test_distillation_target_is_gradient_free(key: str) -> None:
     model = make_model(key)
     batch = _batch(model)
     flow = model.policy.actor_bc_flow
-    th.manual_seed(3)
-    loss, _ = model._actor_loss(batch, q_loss=False)
+    noise = model._draw_noise(16, critic=False)
+    loss, _ = model._actor_loss(batch, noise, q_loss=False)
     full = th.autograd.grad(loss, list(flow.parameters()))
-    th.manual_seed(3)
     from sb3_cfp.common.flow import flow_matching_loss
 
-    bc = flow_matching_loss(flow, batch.observations, batch.actions.flatten(1), valid=batch.valid)
+    bc = flow_matching_loss(
+        flow, batch.observations, batch.actions.flatten(1), valid=batch.valid, noise=noise.x0, times=noise.t
+    )
     bc_only = th.autograd.grad(bc, list(flow.parameters()))
     for a, b in zip(full, bc_only):
         th.testing.assert_close(a, b)
@@ -152,9 +153,9 @@ def test_warmup_samples_offline_data_only_and_ablation_switch(key: str) -> None:
     q_flags = []
     original_loss = model._actor_loss
 
-    def loss_spy(batch, q_loss):
+    def loss_spy(batch, noise, q_loss):
         q_flags.append(q_loss)
-        return original_loss(batch, q_loss)
+        return original_loss(batch, noise, q_loss)
 
     model._actor_loss = loss_spy
     model.pretrain_bc()
@@ -169,21 +170,19 @@ def test_nstep_q_gradient_reaches_flow_but_not_in_qc() -> None:
     nstep = make_model("qcfql_nstep")
     batch = _batch(nstep)
     flow = list(nstep.policy.actor_bc_flow.parameters())
-    th.manual_seed(5)
-    with_q = th.autograd.grad(nstep._actor_loss(batch, q_loss=True)[0], flow)
-    th.manual_seed(5)
-    without_q = th.autograd.grad(nstep._actor_loss(batch, q_loss=False)[0], flow)
+    noise = nstep._draw_noise(16, critic=True)
+    with_q = th.autograd.grad(nstep._actor_loss(batch, noise, q_loss=True)[0], flow)
+    without_q = th.autograd.grad(nstep._actor_loss(batch, noise, q_loss=False)[0], flow)
     assert sum((a - b).abs().sum() for a, b in zip(with_q, without_q)) > 0
 
     qc = make_model("qc")
     batch = _batch(qc)
-    th.manual_seed(5)
-    loss_a = qc._actor_loss(batch, q_loss=True)[0]
+    noise = qc._draw_noise(16, critic=True)
+    loss_a = qc._actor_loss(batch, noise, q_loss=True)[0]
     with th.no_grad():
         for p in qc.policy.critic.parameters():
             p.mul_(3.0)
-    th.manual_seed(5)
-    loss_b = qc._actor_loss(batch, q_loss=True)[0]
+    loss_b = qc._actor_loss(batch, noise, q_loss=True)[0]
     assert loss_a.item() == loss_b.item()  # the critic does not enter QC's actor loss
     assert loss_a.grad_fn is not None
     assert all(p.grad is None for p in qc.policy.critic.parameters())
@@ -208,13 +207,12 @@ def test_best_of_n_selects_with_online_critic_and_values_with_target() -> None:
     th.testing.assert_close(chosen, candidates[th.arange(32), online_idx])
 
     batch = _batch(model, 32)
-    th.manual_seed(11)
-    a_next = policy.sample_chunks(batch.next_observations)
+    step_noise = model._draw_noise(32, critic=True)
+    a_next = policy.sample_chunks(batch.next_observations, noise=step_noise.target)
     expected = batch.rewards + model.gamma**model.horizon * batch.masks * policy.critic_target(
         batch.next_observations, a_next
     ).mean(0)
-    th.manual_seed(11)
-    _, info = model._critic_loss(batch)
+    _, info = model._critic_loss(batch, step_noise)
     assert info["target_mean"].item() == pytest.approx(expected.mean().item(), rel=1e-5)
 
 
@@ -227,19 +225,17 @@ def test_critic_target_uses_gamma_h_and_drops_crossing_chunks() -> None:
     masks = th.tensor([1.0, 0.0, 1.0, 1.0])
     valid = th.tensor([[1.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
     batch = ChunkSamples(obs, actions, next_obs, rewards, masks, valid)
-    th.manual_seed(2)
-    a_next = policy.sample_chunks(next_obs)
+    noise = model._draw_noise(4, critic=True)
+    a_next = policy.sample_chunks(next_obs, noise=noise.target)
     q_next = policy.critic_target(next_obs, a_next).mean(0)
     y = rewards + 0.9**3 * masks * q_next
     q = policy.critic(obs, actions.flatten(1))
     expected = ((q - y).pow(2) * valid[:, -1]).mean()
-    th.manual_seed(2)
-    loss, _ = model._critic_loss(batch)
+    loss, _ = model._critic_loss(batch, noise)
     th.testing.assert_close(loss, expected)
     # samples whose chunk crossed an episode end have no influence at all
     crazy = ChunkSamples(obs, actions, next_obs, rewards + th.tensor([0.0, 0.0, 1e6, -1e6]), masks, valid)
-    th.manual_seed(2)
-    th.testing.assert_close(model._critic_loss(crazy)[0], expected)
+    th.testing.assert_close(model._critic_loss(crazy, noise)[0], expected)
 
 
 @pytest.mark.parametrize("key", sorted(ALGORITHMS))

@@ -23,7 +23,7 @@ SPECIFIC = {
 }
 OFFLINE_TO_ONLINE = [
     "dataset", "dataset_kwargs", "offline_steps", "warmup_steps", "warmup_q_loss", "horizon", "flow_steps", "q_agg",
-    "offline_ratio", "phase_log_interval", "offline_shard_interval", "divergence_guard",
+    "offline_ratio", "phase_log_interval", "offline_shard_interval", "divergence_guard", "precision", "compile_update",
 ]  # fmt: skip
 
 

@@ -19,9 +19,10 @@ import io
 import os
 import pathlib
 import time
+import warnings
 from collections import defaultdict
 from collections.abc import Iterable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -50,6 +51,7 @@ from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import polyak_update_, td_loss
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.precision import check_precision
 from sb3_cfp.common.validation import (
     check_count,
     check_env_id,
@@ -67,6 +69,21 @@ SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
 
 class DivergenceError(RuntimeError):
     """Training produced a non-finite loss or gradient; the update was not applied."""
+
+
+class StepNoise(NamedTuple):
+    """Every random draw of one update, made before the losses (so the loss function holds no RNG and compiles).
+
+    :param target: the TD-target policy noise at ``s_{t+h}`` (``policy.target_noise``); None without a critic
+    :param x0: the start of the BC flow path (B, D)
+    :param t: the BC flow time (B, 1)
+    :param z: the actor's sample noise (B, D): the one-step policy's, or the Euler start of the Q-loss
+    """
+
+    target: th.Tensor | None
+    x0: th.Tensor
+    t: th.Tensor
+    z: th.Tensor
 
 
 def base_arguments(arguments: dict[str, Any]) -> dict[str, Any]:
@@ -115,6 +132,11 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         QC reference's ``--dataset_replace_interval``). None loads every shard at once
     :param divergence_guard: stop with a :class:`DivergenceError` (naming the phase, the update and the loss term)
         as soon as a loss or the gradient norm is not finite, before the update is applied
+    :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights, fp32 optimiser state and fp32 losses,
+        Q values, TD targets and LayerNorm statistics (``docs/benchmarks.md`` compares the learning curves)
+    :param compile_update: compile the loss function with ``torch.compile`` (True, or a ``torch.compile`` mode such
+        as ``"max-autotune-no-cudagraphs"`` or, on a GPU, ``"reduce-overhead"`` for CUDA graphs); the first update of
+        each graph takes a minute or two. If compilation fails, training goes on eagerly with a warning
     :param action_noise: optional extra exploration noise (the references use none)
     :param replay_buffer_class: a :class:`~sb3_cfp.common.buffers.ChunkReplayBuffer` subclass (None: that class)
     :param replay_buffer_kwargs: extra keyword arguments of the replay buffer (``horizon``, ``gamma`` and
@@ -172,6 +194,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
+        precision: str = "fp32",
+        compile_update: bool | str = False,
     ) -> None:
         self.env_id = check_env_id(env) if isinstance(env, str) else None
         super().__init__(
@@ -223,8 +247,12 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             None if offline_shard_interval is None else check_count("offline_shard_interval", offline_shard_interval, 1)
         )
         self.divergence_guard = bool(divergence_guard)
+        self.compile_update = compile_update if isinstance(compile_update, str) else bool(compile_update)
+        self._compiled_losses: Any = None
         self.offline_shard = 0
-        self.policy_kwargs.update(horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg)
+        self.policy_kwargs.update(
+            horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg, precision=check_precision(precision)
+        )
         owned = sorted({"horizon", "gamma", "offline_ratio"} & set(self.replay_buffer_kwargs))
         if owned:
             raise ValueError(
@@ -276,7 +304,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback"]
+        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback", "_compiled_losses"]
         return [*super()._excluded_save_params(), *excluded]
 
     def save(
@@ -682,23 +710,72 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self._rollout_episode_start = np.asarray(dones, dtype=bool).copy()
 
     # ------------------------------------------------------------------ the objective
-    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The algorithm's actor objective on a batch. :param q_loss: include the Q-loss term."""
+    def _draw_noise(self, batch_size: int, critic: bool) -> StepNoise:
+        """The random draws of one update, in a fixed order: TD target, flow path start, flow time, actor noise.
+
+        :param batch_size: B
+        :param critic: the update trains the critic (draws the TD-target noise)
+        """
+        dim = self.policy.chunk_dim
+        target = self.policy.target_noise(batch_size) if critic else None
+        x0 = th.randn((batch_size, dim), device=self.device)
+        t = th.rand((batch_size, 1), device=self.device)
+        return StepNoise(target, x0, t, th.randn((batch_size, dim), device=self.device))
+
+    def _actor_loss(
+        self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The algorithm's actor objective on a batch.
+
+        :param batch: the minibatch
+        :param noise: the update's random draws
+        :param q_loss: include the Q-loss term
+        """
         raise NotImplementedError
 
-    def _critic_loss(self, batch: ChunkSamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def _critic_loss(self, batch: ChunkSamples, noise: StepNoise) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """The h-step TD loss of every algorithm (the FQL, QC and QCFQL critic losses of the paper's Implementation).
 
         ``y = sum_{i<h} gamma^i r_{t+i} + gamma^h * mask * agg_E Q_target(s_{t+h}, a')`` with
         ``a' = policy.sample_chunks(s_{t+h})`` (no gradient; for QC the best of N chosen by the online critic);
         samples whose chunk crosses an episode end before its last step get weight 0 (the mean still divides by
         E * B, as the references).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``noise.target`` drives ``a'``)
         """
         with th.no_grad():
-            next_actions = self.policy.sample_chunks(batch.next_observations)
+            next_actions = self.policy.sample_chunks(batch.next_observations, noise=noise.target)
         return td_loss(
             self.policy.critic, self.policy.critic_target, batch, next_actions, self.gamma**self.horizon, self.q_agg
         )
+
+    def _losses(
+        self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The total loss of one update and its logged terms: what ``compile_update`` compiles (no RNG inside).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws
+        :param critic: include the TD loss
+        :param q_loss: include the actor's Q-loss (with ``critic``)
+        """
+        actor_loss, info = self._actor_loss(batch, noise, q_loss=critic and q_loss)
+        info["actor_loss"] = actor_loss.detach()
+        if not critic:
+            return actor_loss, info
+        critic_loss, critic_info = self._critic_loss(batch, noise)
+        # the terms are summed directly: Inductor (torch 2.13, CPU) drops the gradient of a zero accumulator
+        return critic_loss + actor_loss, {**critic_info, **info}
+
+    def _loss_function(self) -> Any:
+        """:meth:`_losses`, compiled when ``compile_update`` asks for it (built once per model)."""
+        if not self.compile_update:
+            return self._losses
+        if self._compiled_losses is None:
+            mode = self.compile_update if isinstance(self.compile_update, str) else None
+            self._compiled_losses = th.compile(self._losses, mode=mode, dynamic=False)
+        return self._compiled_losses
 
     def _q_term(
         self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
@@ -728,16 +805,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param critic: train the critic (TD loss, target update)
         :param q_loss: include the actor's Q-loss (needs ``critic``)
         """
-        info: dict[str, th.Tensor] = {}
-        total = th.zeros((), device=self.device)
-        if critic:
-            critic_loss, critic_info = self._critic_loss(batch)
-            total = total + critic_loss
-            info.update(critic_info)
-        actor_loss, actor_info = self._actor_loss(batch, q_loss=critic and q_loss)
-        info.update(actor_info)
-        info["actor_loss"] = actor_loss.detach()
-        total = total + actor_loss
+        noise = self._draw_noise(batch.observations.shape[0], critic)
+        total, info = self._compute_losses(batch, noise, critic, q_loss)
         policy = self.policy
         policy.actor_optimizer.zero_grad(set_to_none=True)
         if critic:
@@ -750,6 +819,23 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             policy.critic_optimizer.step()
         policy.actor_optimizer.step()
         return info
+
+    def _compute_losses(
+        self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        losses = self._loss_function()
+        if losses is self._losses:
+            return losses(batch, noise, critic, q_loss)
+        try:
+            return losses(batch, noise, critic, q_loss)
+        except Exception as exc:  # noqa: BLE001  (any compiler failure: fall back, loudly)
+            warnings.warn(
+                f"{type(self).__name__}: torch.compile of the update failed ({type(exc).__name__}: {exc}); "
+                "training goes on eagerly (compile_update=False)",
+                stacklevel=3,
+            )
+            self.compile_update, self._compiled_losses = False, None
+            return self._losses(batch, noise, critic, q_loss)
 
     def _check_finite(self, total: th.Tensor, info: dict[str, th.Tensor], critic: bool) -> None:
         """Raise :class:`DivergenceError` if the loss or the gradient norm is NaN or infinite (one host sync)."""

@@ -14,7 +14,9 @@ from typing import Any
 
 import torch as th
 from torch import nn
+from torch.nn import functional as F
 
+from sb3_cfp.common.precision import cast, compute_dtype, gelu_tanh
 from sb3_cfp.common.validation import check_q_agg
 
 LAYER_NORM_EPS = 1e-6
@@ -35,6 +37,8 @@ def build_mlp(
 ) -> nn.Sequential:
     """An MLP ``[Linear -> GELU(tanh) -> (LayerNorm)] * len(hidden_dims) -> Linear`` with reference init.
 
+    Run it with :func:`mlp_forward` to choose the compute precision (calling the Sequential is the fp32 forward).
+
     :param input_dim: input features
     :param hidden_dims: widths of the hidden layers
     :param output_dim: output features
@@ -53,6 +57,60 @@ def build_mlp(
         if isinstance(module, nn.Linear):
             init_linear_(module)
     return mlp
+
+
+def _mlp_layers(mlp: nn.Sequential) -> list[tuple[nn.Linear, nn.LayerNorm | None]]:
+    """The (Linear, optional LayerNorm) pairs of a :func:`build_mlp` network, the output layer last."""
+    pairs: list[tuple[nn.Linear, nn.LayerNorm | None]] = []
+    for module in mlp:
+        if isinstance(module, nn.Linear):
+            pairs.append((module, None))
+        elif isinstance(module, nn.LayerNorm):
+            pairs[-1] = (pairs[-1][0], module)
+    return pairs
+
+
+def first_layer_term(mlp: nn.Sequential, leading: th.Tensor, precision: str = "fp32") -> th.Tensor:
+    """``leading @ W[:, :k].T + b``: the part of the first layer that depends on the first ``k`` input features.
+
+    The flows' and critics' inputs start with the observation; its term can be computed once and reused over many
+    inputs (the BC flow loss and every Euler step, QC's N candidates and K steps) with
+    ``mlp_forward(mlp, rest, precision, first_term=...)``.
+
+    :param mlp: a :func:`build_mlp` network
+    :param leading: (..., k) the leading input features
+    :param precision: 'fp32' or 'bf16'
+    """
+    dtype = compute_dtype(precision)
+    first = _mlp_layers(mlp)[0][0]
+    return F.linear(cast(leading, dtype), cast(first.weight[:, : leading.shape[-1]], dtype), cast(first.bias, dtype))
+
+
+def mlp_forward(
+    mlp: nn.Sequential, x: th.Tensor, precision: str = "fp32", first_term: th.Tensor | None = None
+) -> th.Tensor:
+    """Forward of a :func:`build_mlp` network in a compute precision (see :mod:`sb3_cfp.common.precision`).
+
+    :param mlp: the network
+    :param x: (..., in_features), or with ``first_term`` only the features after the leading ones
+    :param precision: 'fp32' or 'bf16' (hidden-layer matmuls; the output layer is fp32)
+    :param first_term: :func:`first_layer_term` of the leading features, broadcastable to the first layer's output
+    :return: (..., out_features), fp32
+    """
+    dtype = compute_dtype(precision)
+    pairs = _mlp_layers(mlp)
+    h = x
+    for i, (linear, norm) in enumerate(pairs[:-1]):
+        if i == 0 and first_term is not None:
+            skip = linear.in_features - x.shape[-1]
+            h = first_term + cast(h, dtype) @ cast(linear.weight[:, skip:], dtype).T
+        else:
+            h = F.linear(cast(h, dtype), cast(linear.weight, dtype), cast(linear.bias, dtype))
+        h = gelu_tanh(h)
+        if norm is not None:
+            h = F.layer_norm(h.float(), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+    out = pairs[-1][0]
+    return F.linear(h.float(), out.weight, out.bias)
 
 
 class EnsembleLinear(nn.Module):
@@ -79,13 +137,15 @@ class EnsembleLinear(nn.Module):
             self.weight.uniform_(-bound, bound)
             self.bias.zero_()
 
-    def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
+    def forward(self, x: th.Tensor, detach_params: bool = False, dtype: th.dtype = th.float32) -> th.Tensor:
         """:param x: (E, B, in_features)
         :param detach_params: use the parameters without tracking their gradient (the input still is)
+        :param dtype: compute dtype of the matmul (bf16: the fp32 parameters are cast, gradients reach them)
         :return: (E, B, out_features)
         """
-        weight, bias = (self.weight.detach(), self.bias.detach()) if detach_params else (self.weight, self.bias)
-        return th.baddbmm(bias, x, weight)
+        return th.baddbmm(
+            cast(self.bias, dtype, detach_params), cast(x, dtype), cast(self.weight, dtype, detach_params)
+        )
 
 
 class EnsembleLayerNorm(nn.Module):
@@ -109,8 +169,9 @@ class EnsembleLayerNorm(nn.Module):
             self.bias.zero_()
 
     def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
-        weight, bias = (self.weight.detach(), self.bias.detach()) if detach_params else (self.weight, self.bias)
-        x = nn.functional.layer_norm(x, (self.features,), eps=self.eps)
+        """Normalise in fp32 (whatever the input dtype) and apply each member's affine transform."""
+        weight, bias = cast(self.weight, th.float32, detach_params), cast(self.bias, th.float32, detach_params)
+        x = nn.functional.layer_norm(x.float(), (self.features,), eps=self.eps)
         return x * weight + bias
 
 
@@ -144,7 +205,6 @@ class EnsembleMLP(nn.Module):
             self.norms.append(EnsembleLayerNorm(num_members, width) if layer_norm else nn.Identity())
             last = width
         self.output = EnsembleLinear(num_members, last, output_dim)
-        self.activation = nn.GELU(approximate="tanh")
 
     def reset_parameters(self) -> None:
         """Re-draw every parameter from the reference initialisation."""
@@ -152,17 +212,49 @@ class EnsembleMLP(nn.Module):
             if isinstance(module, (EnsembleLinear, EnsembleLayerNorm)):
                 module.reset_parameters()
 
-    def forward(self, x: th.Tensor, detach_params: bool = False) -> th.Tensor:
-        """:param x: (B, input_dim), shared by all members, or (E, B, input_dim)
+    def forward(
+        self,
+        x: th.Tensor,
+        detach_params: bool = False,
+        precision: str = "fp32",
+        first_term: th.Tensor | None = None,
+    ) -> th.Tensor:
+        """:param x: (B, input_dim), shared by all members, or (E, B, input_dim); with ``first_term`` only the
+            features after the leading ones
         :param detach_params: evaluate without gradient into the parameters (gradient still reaches ``x``)
-        :return: (E, B, output_dim)
+        :param precision: 'fp32' or 'bf16' (hidden-layer matmuls; LayerNorm and the output layer stay fp32)
+        :param first_term: (E, B, width) the first layer's pre-activation share of the leading features
+            (:meth:`first_layer_term`), added to the first layer's output
+        :return: (E, B, output_dim), fp32
         """
+        dtype = compute_dtype(precision)
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(self.num_members, -1, -1)
-        for layer, norm in zip(self.layers, self.norms):
-            x = self.activation(layer(x, detach_params))
+        for i, (layer, norm) in enumerate(zip(self.layers, self.norms)):
+            if i == 0 and first_term is not None:
+                skip = layer.in_features - x.shape[-1]
+                weight = cast(layer.weight[:, skip:], dtype, detach_params)
+                h = first_term + th.bmm(cast(x, dtype), weight)
+            else:
+                h = layer(x, detach_params, dtype)
+            x = gelu_tanh(h)
             x = norm(x, detach_params) if isinstance(norm, EnsembleLayerNorm) else x
-        return self.output(x, detach_params)
+        return self.output(x.float(), detach_params)
+
+    def first_layer_term(self, leading: th.Tensor, precision: str = "fp32", detach_params: bool = False) -> th.Tensor:
+        """``leading @ W[:, :k] + b`` per member: the first layer's share of the first ``k`` input features.
+
+        :param leading: (B, k)
+        :param precision: 'fp32' or 'bf16'
+        :param detach_params: no gradient into the parameters
+        :return: (E, B, width)
+        """
+        dtype = compute_dtype(precision)
+        first = self.layers[0]
+        weight = cast(first.weight[:, : leading.shape[-1]], dtype, detach_params)
+        return th.baddbmm(
+            cast(first.bias, dtype, detach_params), cast(leading, dtype).expand(self.num_members, -1, -1), weight
+        )
 
 
 class CriticEnsemble(nn.Module):
@@ -188,6 +280,7 @@ class CriticEnsemble(nn.Module):
         super().__init__()
         self.num_critics = num_critics
         self.net = EnsembleMLP(num_critics, obs_dim + action_dim, hidden_dims, 1, layer_norm)
+        self.precision = "fp32"  # the policy sets its precision on every network
 
     def reset_parameters(self) -> None:
         self.net.reset_parameters()
@@ -196,12 +289,25 @@ class CriticEnsemble(nn.Module):
         """:param obs: (..., obs_dim) with a leading batch dim B (and optionally N candidates: (B, N, obs_dim))
         :param actions: (..., action_dim), same leading dims as ``obs``
         :param detach_params: no gradient into phi (used by the actor's Q-loss)
-        :return: (E, ...) Q values
+        :return: (E, ...) Q values, fp32
         """
         lead = obs.shape[:-1]
         x = th.cat([obs, actions], dim=-1).reshape(-1, obs.shape[-1] + actions.shape[-1])
-        q = self.net(x, detach_params).squeeze(-1)
+        q = self.net(x, detach_params, self.precision).squeeze(-1)
         return q.reshape(self.num_critics, *lead)
+
+    def candidates(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """Q of N candidate actions per state, the observation's share of the first layer computed once per state.
+
+        :param obs: (B, obs_dim)
+        :param actions: (B, N, action_dim)
+        :return: (E, B, N) Q values, fp32 (the same values as ``forward`` on the repeated observations)
+        """
+        batch, num = actions.shape[:2]
+        term = self.net.first_layer_term(obs, self.precision)  # (E, B, W)
+        term = term.unsqueeze(2).expand(-1, -1, num, -1).reshape(self.num_critics, batch * num, -1)
+        q = self.net(actions.reshape(batch * num, -1), False, self.precision, first_term=term).squeeze(-1)
+        return q.reshape(self.num_critics, batch, num)
 
 
 def aggregate_q(q: th.Tensor, how: str) -> th.Tensor:

@@ -20,6 +20,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.flow import OneStepPolicy, VelocityField
 from sb3_cfp.common.networks import CriticEnsemble
+from sb3_cfp.common.precision import check_precision
 from sb3_cfp.common.validation import check_count, check_q_agg
 
 DEFAULT_ARCH = [512, 512, 512, 512]
@@ -67,8 +68,10 @@ class FlowPolicy(BasePolicy):
     :param q_agg: how target values (and best-of-N scores) aggregate the ensemble: 'mean' or 'min'
     :param actor_layer_norm: LayerNorm in actor hidden layers (reference: off)
     :param critic_layer_norm: LayerNorm in critic hidden layers (reference: on)
+    :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights (see :mod:`sb3_cfp.common.precision`)
     :param optimizer_class: optimiser class (Adam)
-    :param optimizer_kwargs: extra optimiser arguments
+    :param optimizer_kwargs: extra optimiser arguments (default for Adam on fp32 parameters: ``fused=True``, the
+        single-kernel implementation; pass ``fused=False`` for PyTorch's default)
     """
 
     has_one_step: ClassVar[bool] = False
@@ -87,6 +90,7 @@ class FlowPolicy(BasePolicy):
         q_agg: str = "mean",
         actor_layer_norm: bool = False,
         critic_layer_norm: bool = True,
+        precision: str = "fp32",
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -108,6 +112,9 @@ class FlowPolicy(BasePolicy):
         self.q_agg = check_q_agg(q_agg)
         self.actor_layer_norm = actor_layer_norm
         self.critic_layer_norm = critic_layer_norm
+        self.precision = check_precision(precision)
+        if optimizer_class is th.optim.Adam and "fused" not in self.optimizer_kwargs:
+            self.optimizer_kwargs = {**self.optimizer_kwargs, "fused": True}
         self._warned_no_state = False
         self.obs_dim = int(observation_space.shape[0])
         self.primitive_action_dim = int(action_space.shape[0])
@@ -125,6 +132,9 @@ class FlowPolicy(BasePolicy):
         self.critic_target = self._make_critic()
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
+        for network in (self.actor_bc_flow, self.actor_onestep, self.critic, self.critic_target):
+            if network is not None:
+                network.precision = self.precision
         self.actor_optimizer = self.optimizer_class(self.actor_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
         self.critic_optimizer = self.optimizer_class(
             self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
@@ -163,6 +173,7 @@ class FlowPolicy(BasePolicy):
             q_agg=self.q_agg,
             actor_layer_norm=self.actor_layer_norm,
             critic_layer_norm=self.critic_layer_norm,
+            precision=self.precision,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
@@ -181,8 +192,20 @@ class FlowPolicy(BasePolicy):
             return th.zeros(shape, device=self.device)
         return th.randn(shape, device=self.device)
 
-    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        """Action chunks for a batch of observations, in [-1, 1], shape (B, h * A). Algorithm specific."""
+    def target_noise(self, batch_size: int) -> th.Tensor:
+        """The noise :meth:`sample_chunks` consumes for ``batch_size`` states: (B, D) (QC: (B, N, D)).
+
+        :param batch_size: B
+        """
+        return self.sample_noise((batch_size,))
+
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None) -> th.Tensor:
+        """Action chunks for a batch of observations, in [-1, 1], shape (B, h * A). Algorithm specific.
+
+        :param obs: (B, obs_dim)
+        :param deterministic: see :meth:`predict`
+        :param noise: the noise to use (:meth:`target_noise`'s shape), e.g. drawn ahead by an update; None draws it
+        """
         raise NotImplementedError
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:

@@ -26,7 +26,7 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -86,6 +86,8 @@ class FQL(FlowOffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
+        precision: str = "fp32",
+        compile_update: bool | str = False,
         alpha: float | None = None,
         normalize_q_loss: bool = False,
     ) -> None:
@@ -93,14 +95,19 @@ class FQL(FlowOffPolicyAlgorithm):
         self.normalize_q_loss = bool(normalize_q_loss)
         super().__init__(**base_arguments(locals()))
 
-    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def _actor_loss(
+        self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         policy = self.policy
+        flow = policy.actor_bc_flow
         obs, actions = batch.observations, batch.actions.flatten(1)
-        bc_flow_loss = flow_matching_loss(policy.actor_bc_flow, obs, actions, valid=batch.valid)
-        noise = th.randn_like(actions)
+        obs_term = flow.obs_term(obs)  # the observation's share of the flow's first layer, for the loss and Euler
+        bc_flow_loss = flow_matching_loss(
+            flow, obs, actions, valid=batch.valid, noise=noise.x0, times=noise.t, obs_term=obs_term
+        )
         with th.no_grad():
-            target = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)
-        onestep = policy.actor_onestep(obs, noise)
+            target = euler_integrate(flow, obs, noise.z, policy.flow_steps, obs_term=obs_term.detach())
+        onestep = policy.actor_onestep(obs, noise.z)
         distill_loss = (onestep - target).pow(2).mean()
         loss = bc_flow_loss + self.alpha * distill_loss
         info = {"bc_flow_loss": bc_flow_loss.detach(), "distill_loss": distill_loss.detach()}

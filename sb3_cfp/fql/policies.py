@@ -18,9 +18,9 @@ class FQLPolicy(FlowPolicy):
 
     has_one_step: ClassVar[bool] = True
 
-    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None) -> th.Tensor:
         assert self.actor_onestep is not None
-        noise = self.sample_noise((obs.shape[0],), deterministic)
+        noise = self.sample_noise((obs.shape[0],), deterministic) if noise is None else noise
         return self.actor_onestep(obs, noise).clamp(-1.0, 1.0)
 
 

@@ -15,20 +15,25 @@ from sb3_cfp.common.validation import check_count
 class QCPolicy(FlowPolicy):
     """Best-of-N action chunks: N clipped K-step flow samples, scored by the **online** critic, argmax kept.
 
-    All ``B * N`` candidates go through the flow and the critic in one batched pass. The same call gives the
-    TD-target action ``a^{i*}_{t+h}`` (the QC critic loss), which the target critic then evaluates.
+    The ``B * N`` candidates go through the flow and the critic batched; the observation's share of the first layer
+    of both networks is computed once per state and reused over the N candidates and the K Euler steps. With
+    ``best_of_n_rows`` the states are processed in blocks of about that many candidate rows, which keeps the
+    activations in cache on a CPU. The same call gives the TD-target action ``a^{i*}_{t+h}`` (the QC critic loss),
+    which the target critic then evaluates.
 
     :param num_samples: N (paper: 32; 64 on puzzle-4x4; 16 on robomimic)
+    :param best_of_n_rows: candidate rows (states * N) per block of the selection; None: all in one block
     :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy`
     """
 
-    def __init__(self, *args: Any, num_samples: int = 32, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, num_samples: int = 32, best_of_n_rows: int | None = None, **kwargs: Any) -> None:
         self.num_samples = check_count("num_samples", num_samples, 1)
+        self.best_of_n_rows = None if best_of_n_rows is None else check_count("best_of_n_rows", best_of_n_rows, 1)
         super().__init__(*args, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data["num_samples"] = self.num_samples
+        data.update(num_samples=self.num_samples, best_of_n_rows=self.best_of_n_rows)
         return data
 
     def best_of_n(self, obs: th.Tensor, noise: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -38,18 +43,26 @@ class QCPolicy(FlowPolicy):
         :param noise: (B, N, D)
         :return: (chosen chunks (B, D), candidate scores (B, N))
         """
-        batch, num = noise.shape[:2]
-        obs_rep = obs.unsqueeze(1).expand(batch, num, obs.shape[-1])
-        candidates = euler_integrate(self.actor_bc_flow, obs_rep, noise, self.flow_steps)
-        scores = aggregate_q(self.critic(obs_rep, candidates), self.q_agg)
-        best = scores.argmax(dim=1)
-        return candidates[th.arange(batch, device=obs.device), best], scores
+        states = obs.shape[0] if self.best_of_n_rows is None else max(1, self.best_of_n_rows // noise.shape[1])
+        if states >= obs.shape[0]:
+            return self._best_of_n_block(obs, noise)
+        blocks = [self._best_of_n_block(obs[i : i + states], noise[i : i + states]) for i in range(0, len(obs), states)]
+        return th.cat([b[0] for b in blocks]), th.cat([b[1] for b in blocks])
 
-    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        if deterministic:  # the same N candidates' noise for every call, so the choice is a function of obs
+    def _best_of_n_block(self, obs: th.Tensor, noise: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        candidates = euler_integrate(self.actor_bc_flow, obs, noise, self.flow_steps)  # (B, N, D)
+        scores = aggregate_q(self.critic.candidates(obs, candidates), self.q_agg)
+        best = scores.argmax(dim=1)
+        return candidates[th.arange(obs.shape[0], device=obs.device), best], scores
+
+    def target_noise(self, batch_size: int) -> th.Tensor:
+        return self.sample_noise((batch_size, self.num_samples))
+
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None) -> th.Tensor:
+        if noise is None and deterministic:  # the same N noise draws every call: the choice is a function of obs
             noise = self._fixed_noise().expand(obs.shape[0], -1, -1)
-        else:
-            noise = self.sample_noise((obs.shape[0], self.num_samples))
+        elif noise is None:
+            noise = self.target_noise(obs.shape[0])
         return self.best_of_n(obs, noise)[0]
 
     def _fixed_noise(self) -> th.Tensor:

@@ -19,7 +19,7 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -76,14 +76,19 @@ class QC(FlowOffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
+        precision: str = "fp32",
+        compile_update: bool | str = False,
         num_samples: int = 32,
     ) -> None:
         self.num_samples = check_count("num_samples", num_samples, 1)
         policy_kwargs = {**(policy_kwargs or {}), "num_samples": self.num_samples}
         super().__init__(**base_arguments(locals()))
 
-    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        loss = flow_matching_loss(self.policy.actor_bc_flow, batch.observations, batch.actions.flatten(1), batch.valid)
+    def _actor_loss(
+        self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        obs, actions = batch.observations, batch.actions.flatten(1)
+        loss = flow_matching_loss(self.policy.actor_bc_flow, obs, actions, batch.valid, noise=noise.x0, times=noise.t)
         return loss, {"bc_flow_loss": loss.detach()}
 
 

@@ -14,8 +14,8 @@ class QCFQLNStepPolicy(FlowPolicy):
     :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy`
     """
 
-    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        noise = self.sample_noise((obs.shape[0],), deterministic)
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None) -> th.Tensor:
+        noise = self.sample_noise((obs.shape[0],), deterministic) if noise is None else noise
         return euler_integrate(self.actor_bc_flow, obs, noise, self.flow_steps)
 
 

@@ -28,7 +28,7 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.policies import FlowPolicy
@@ -89,6 +89,8 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
+        precision: str = "fp32",
+        compile_update: bool | str = False,
         alpha: float = 100.0,
         bc_loss: str = "flow_matching",
     ) -> None:
@@ -96,24 +98,27 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         self.bc_loss = check_choice("bc_loss", bc_loss, BC_LOSSES)
         super().__init__(**base_arguments(locals()))
 
-    def _bc_term(self, batch: ChunkSamples) -> th.Tensor:
+    def _bc_term(self, batch: ChunkSamples, noise: StepNoise) -> th.Tensor:
         policy = self.policy
         obs, actions = batch.observations, batch.actions.flatten(1)
         if self.bc_loss == "flow_matching":
-            return flow_matching_loss(policy.actor_bc_flow, obs, actions, valid=batch.valid)
-        sample = euler_integrate(policy.actor_bc_flow, obs, th.randn_like(actions), policy.flow_steps)
+            return flow_matching_loss(
+                policy.actor_bc_flow, obs, actions, valid=batch.valid, noise=noise.x0, times=noise.t
+            )
+        sample = euler_integrate(policy.actor_bc_flow, obs, noise.x0, policy.flow_steps)
         err = (sample - actions).pow(2).reshape(actions.shape[0], self.horizon, -1)
         return (err * batch.valid.unsqueeze(-1)).mean()
 
-    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def _actor_loss(
+        self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         policy = self.policy
-        bc = self._bc_term(batch)
+        bc = self._bc_term(batch, noise)
         loss = self.alpha * bc
         info = {"bc_loss": bc.detach()}
         if q_loss:
             obs = batch.observations
-            noise = th.randn((obs.shape[0], policy.chunk_dim), device=obs.device)
-            actions = euler_integrate(policy.actor_bc_flow, obs, noise, policy.flow_steps)  # gradient through T steps
+            actions = euler_integrate(policy.actor_bc_flow, obs, noise.z, policy.flow_steps)  # gradient through T steps
             q_term, q_info = self._q_term(obs, actions)
             loss = loss + q_term
             info.update(q_info)
