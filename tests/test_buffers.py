@@ -275,3 +275,47 @@ def test_buffer_sampling_is_seeded() -> None:
     assert th.equal(first.sample(32).observations, second.sample(32).observations)
     with pytest.raises(ValueError, match="VecNormalize"):
         first.sample(4, env=object())  # type: ignore[arg-type]
+
+
+def test_offline_chunks_on_device_match_the_host_path() -> None:
+    data = _episodes_dataset([7, 5, 9], success_at={"s": 3})
+    host, device = _buffer(horizon=3), _buffer(horizon=3, offline_on_device=True)
+    for buffer in (host, device):
+        buffer.prefill(data)
+        buffer.seed(3)
+    starts = np.arange(len(data))
+    expected = [th.as_tensor(a) for a in host._offline_chunks(starts)]
+    observations, actions, next_obs, rewards, masks, valid = device._build_device_chunks()
+    rows = np.minimum(starts[:, None] + np.arange(3), len(data) - 1)
+    got = [observations, actions[rows], next_obs, rewards, masks, valid]
+    for a, b in zip(got, expected):
+        th.testing.assert_close(a, b)
+    batch = device.sample(16, source="offline")
+    assert batch.actions.shape == (16, 3, 2) and batch.valid.shape == (16, 3)
+    again = _buffer(horizon=3, offline_on_device=True)
+    again.prefill(data)
+    again.seed(3)
+    assert th.equal(again.sample(16, source="offline").observations, batch.observations)  # seeded on the device
+
+
+def test_device_sampler_survives_pickling_and_model_resume(tmp_path) -> None:
+    import pickle
+
+    from helpers import make_model
+
+    import sb3_cfp
+
+    buffer = _buffer(horizon=2, offline_on_device=True)
+    buffer.prefill(_episodes_dataset([6, 6]))
+    buffer.seed(1)
+    buffer.sample(4, source="offline")
+    clone = pickle.loads(pickle.dumps(buffer))
+    assert th.equal(clone.sample(8, source="offline").observations, buffer.sample(8, source="offline").observations)
+    model = make_model("qcfql_cfp", offline_steps=8, replay_buffer_kwargs=dict(offline_on_device=True))
+    model.pretrain_bc(steps=4)
+    model.save(tmp_path / "m.zip")
+    model.learn(3)
+    resumed = sb3_cfp.load(tmp_path / "m.zip", env=PointEnv(), dataset=make_dataset(4))
+    resumed.learn(3)
+    for a, b in zip(model.policy.state_dict().values(), resumed.policy.state_dict().values()):
+        assert th.equal(a, b)

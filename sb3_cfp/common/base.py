@@ -43,6 +43,7 @@ from sb3_cfp.common.checkpoints import (
     checkpoint_class_name,
     checkpoint_family,
     checkpoint_header,
+    restore_buffer_rng_state,
     restore_rng_state,
     write_atomic,
     zip_path,
@@ -148,7 +149,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param tensorboard_log: tensorboard log directory
     :param verbose: 0, 1 (info) or 2 (debug)
     :param seed: random seed
-    :param device: torch device
+    :param device: torch device (on a CUDA device, TF32 matmuls are switched on for the process)
     :param _init_setup_model: build the networks at construction (SB3 ``load`` passes False)
     """
 
@@ -277,6 +278,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if self.replay_buffer_class is None or not issubclass(self.replay_buffer_class, ChunkReplayBuffer):
             raise TypeError("flow algorithms need a ChunkReplayBuffer (replay_buffer_class)")
         super()._setup_model()
+        if self.device.type == "cuda":
+            th.backends.cuda.matmul.allow_tf32 = True  # TF32 matmuls on a GPU: fp32 range, 10-bit mantissa inputs
         self.replay_buffer.seed(self.seed)
         self._create_aliases()
 
@@ -324,8 +327,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param include: attributes to save although excluded by default (SB3 semantics)
         """
         self._checkpoint_header = checkpoint_header(type(self).__name__, self.family())
-        buffer = getattr(self, "replay_buffer", None)
-        self._rng_state = capture_rng_state(buffer.rng if isinstance(buffer, ChunkReplayBuffer) else None)
+        self._rng_state = capture_rng_state(getattr(self, "replay_buffer", None))
         if isinstance(path, io.BufferedIOBase):
             super().save(path, exclude, include)
             return
@@ -402,7 +404,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         )
         state = getattr(model, "_rng_state", None)
         if restore_rng and state is not None:
-            restore_rng_state(state, model.replay_buffer.rng)
+            restore_rng_state(state, model.replay_buffer)
         return model
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
@@ -415,8 +417,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if not isinstance(self.replay_buffer, ChunkReplayBuffer):
             raise TypeError(f"{path!r} holds a {type(self.replay_buffer).__name__}, not a ChunkReplayBuffer")
         state = getattr(self, "_rng_state", None)
-        if state is not None and state.get("buffer") is not None:
-            self.replay_buffer.rng.bit_generator.state = state["buffer"]
+        if state is not None:
+            restore_buffer_rng_state(state, self.replay_buffer)
 
     @classmethod
     def from_pretrained(

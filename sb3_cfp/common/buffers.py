@@ -95,6 +95,9 @@ class ChunkReplayBuffer(ReplayBuffer):
         once online data exist; None samples uniformly over all stored transitions (the references' default)
     :param check_continuity: mark a stored transition as truncated when the next one added to its env column does
         not start from its ``next_obs`` (see the module docstring)
+    :param offline_on_device: keep the offline chunks on the training device (computed once at prefill) and draw
+        their indices there: offline and warm-up batches then need no host work and no host-to-device copy (for
+        GPUs and graph-captured updates; it costs the chunk tensors' memory on the device)
     """
 
     def __init__(
@@ -110,6 +113,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         gamma: float = 0.99,
         offline_ratio: float | None = None,
         check_continuity: bool = True,
+        offline_on_device: bool = False,
     ) -> None:
         if optimize_memory_usage:
             raise ValueError("ChunkReplayBuffer does not support optimize_memory_usage=True")
@@ -128,7 +132,10 @@ class ChunkReplayBuffer(ReplayBuffer):
         self.gamma = check_real("gamma", gamma, 0.0, 1.0)
         self.offline_ratio = check_offline_ratio(offline_ratio)
         self.check_continuity = bool(check_continuity)
+        self.offline_on_device = bool(offline_on_device)
         self.rng = np.random.default_rng()
+        self.device_rng: th.Generator | None = th.Generator(device=self.device) if self.offline_on_device else None
+        self._device_chunks: tuple[th.Tensor, ...] | None = None
         obs_dim = int(np.prod(self.obs_shape))
         self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
         self.clear_offline()
@@ -153,6 +160,8 @@ class ChunkReplayBuffer(ReplayBuffer):
         :param seed: seed of the buffer's ``numpy.random.Generator`` (None: fresh entropy)
         """
         self.rng = np.random.default_rng(seed)
+        if self.device_rng is not None:
+            self.device_rng.manual_seed(int(self.rng.integers(2**62)) if seed is None else int(seed))
 
     # ------------------------------------------------------------------ filling
     def add(
@@ -232,6 +241,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         if self.offline_size and self.offline_terminals[-1] != 1.0:
             self.offline_terminals = self.offline_terminals.copy()
             self.offline_terminals[-1] = 1.0
+        self._device_chunks = None
 
     def clear_offline(self) -> None:
         """Drop the offline data (e.g. before loading the next shard of a sharded dataset)."""
@@ -241,6 +251,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         self.offline_actions = np.zeros((0, act_dim), dtype=np.float32)
         for field in ("offline_rewards", "offline_terminals", "offline_masks"):
             setattr(self, field, np.zeros((0,), dtype=np.float32))
+        self._device_chunks = None
 
     def online_masks(self, rows: Any = slice(None), envs: Any = slice(None)) -> np.ndarray:
         """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps).
@@ -267,6 +278,12 @@ class ChunkReplayBuffer(ReplayBuffer):
         if env is not None:
             raise ValueError("ChunkReplayBuffer does not normalise observations: VecNormalize is not supported")
         num_offline, num_online = self._split_batch(batch_size, source)
+        if self.offline_on_device and num_offline:
+            offline = self._offline_chunks_on_device(num_offline)
+            if not num_online:
+                return offline
+            online = self.sample(num_online, source="online")
+            return ChunkSamples(*(th.cat(pair, dim=0) for pair in zip(offline, online)))
         parts = []
         if num_offline:
             parts.append(self._offline_chunks(self.rng.integers(0, self.offline_size, size=num_offline)))
@@ -295,6 +312,62 @@ class ChunkReplayBuffer(ReplayBuffer):
         else:
             num_offline = int(self.rng.binomial(batch_size, n_off / (n_off + n_on)))
         return num_offline, batch_size - num_offline
+
+    def _offline_chunks_on_device(self, batch_size: int) -> ChunkSamples:
+        """``batch_size`` offline chunks drawn and gathered on the device (see ``offline_on_device``)."""
+        if self._device_chunks is None:
+            self._device_chunks = self._build_device_chunks()
+        observations, actions, next_observations, rewards, masks, valid = self._device_chunks
+        n = self.offline_size
+        starts = th.randint(0, n, (batch_size,), device=self.device, generator=self.device_rng)
+        rows = th.clamp(starts[:, None] + th.arange(self.horizon, device=self.device), max=n - 1)
+        return ChunkSamples(
+            observations[starts],
+            actions[rows],
+            next_observations[starts],
+            rewards[starts],
+            masks[starts],
+            valid[starts],
+        )
+
+    def _build_device_chunks(self, block: int = 65_536) -> tuple[th.Tensor, ...]:
+        """Every offline chunk's statistics, computed once with :func:`chunk_statistics`, as device tensors."""
+        n, h = self.offline_size, self.horizon
+        reward_sums, masks = np.empty(n, np.float32), np.empty(n, np.float32)
+        valid = np.empty((n, h), np.float32)
+        for low in range(0, n, block):
+            starts = np.arange(low, min(low + block, n))
+            rows = np.minimum(starts[:, None] + np.arange(h), n - 1)
+            r, m, v = chunk_statistics(
+                self.offline_rewards[rows], self.offline_masks[rows], self.offline_terminals[rows], self.gamma
+            )
+            reward_sums[starts], masks[starts], valid[starts] = r[:, -1], m[:, -1], v
+        last_rows = np.minimum(np.arange(n) + h - 1, n - 1)
+        arrays = (
+            self.offline_observations,
+            self.offline_actions,
+            self.offline_next_observations[last_rows],
+            reward_sums,
+            masks,
+            valid,
+        )
+        return tuple(th.as_tensor(np.ascontiguousarray(a), device=self.device) for a in arrays)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_device_chunks"] = None  # derived from the offline arrays; rebuilt on demand
+        generator = state.pop("device_rng", None)
+        state["_device_rng_state"] = None if generator is None else generator.get_state()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        generator_state = state.pop("_device_rng_state", None)
+        self.__dict__.update(state)
+        self.device_rng = None
+        if getattr(self, "offline_on_device", False):
+            self.device_rng = th.Generator(device=self.device)
+            if generator_state is not None:
+                self.device_rng.set_state(generator_state)
 
     def _offline_chunks(self, starts: np.ndarray) -> tuple[np.ndarray, ...]:
         rows = np.minimum(starts[:, None] + np.arange(self.horizon), self.offline_size - 1)

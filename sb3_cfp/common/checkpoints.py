@@ -166,32 +166,47 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[io.BufferedWrite
     return target
 
 
-def capture_rng_state(buffer_rng: np.random.Generator | None) -> dict[str, Any]:
+def capture_rng_state(buffer: Any = None) -> dict[str, Any]:
     """The random state of the process that a resumed run restores.
 
-    :param buffer_rng: the replay buffer's index sampler
+    :param buffer: the replay buffer, whose index samplers (``rng``, and ``device_rng`` when it samples offline
+        chunks on the device) are recorded too
     """
+    buffer_rng = getattr(buffer, "rng", None)
+    device_rng = getattr(buffer, "device_rng", None)
     state: dict[str, Any] = {
         "torch": th.get_rng_state(),
         "numpy": np.random.get_state(),
         "python": random.getstate(),
         "buffer": None if buffer_rng is None else buffer_rng.bit_generator.state,
+        "buffer_device": None if device_rng is None else device_rng.get_state(),
     }
     if th.cuda.is_available() and th.cuda.is_initialized():
         state["torch_cuda"] = th.cuda.get_rng_state_all()
     return state
 
 
-def restore_rng_state(state: dict[str, Any], buffer_rng: np.random.Generator | None) -> None:
+def restore_rng_state(state: dict[str, Any], buffer: Any = None) -> None:
     """Put back what :func:`capture_rng_state` recorded.
 
     :param state: the recorded state
-    :param buffer_rng: the replay buffer's index sampler (updated in place)
+    :param buffer: the replay buffer (its samplers are updated in place)
     """
     th.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
-    if buffer_rng is not None and state.get("buffer") is not None:
-        buffer_rng.bit_generator.state = state["buffer"]
+    restore_buffer_rng_state(state, buffer)
+
+
+def restore_buffer_rng_state(state: dict[str, Any], buffer: Any) -> None:
+    """Put back the replay buffer's samplers recorded by :func:`capture_rng_state` (e.g. after loading a buffer).
+
+    :param state: the recorded state
+    :param buffer: the replay buffer
+    """
+    if getattr(buffer, "rng", None) is not None and state.get("buffer") is not None:
+        buffer.rng.bit_generator.state = state["buffer"]
+    if getattr(buffer, "device_rng", None) is not None and state.get("buffer_device") is not None:
+        buffer.device_rng.set_state(state["buffer_device"])
     if "torch_cuda" in state and th.cuda.is_available():
         th.cuda.set_rng_state_all(state["torch_cuda"])
