@@ -1,197 +1,389 @@
-"""The built-in default job: FQL_CFP through offline -> warm-up -> online on an OGBench task, from scratch.
+"""The built-in default job: conventional O2O and CFP side by side on a real task, from scratch, on two CPU cores.
 
-``python -m sb3_cfp.quickstart`` generates a small OGBench play dataset if it is absent (the scripted oracles
-shipped with ogbench, seeded), trains FQL_CFP through its three phases, evaluates the success rate (stochastic
-policy, as in the paper's protocol) after the warm-up and at fixed online intervals, and writes
-``learning_curve.png`` / ``evaluations.json`` into ``--out``.
+``python -m sb3_cfp.quickstart`` (what ``bash scripts/quickstart.sh`` runs):
 
-The default task is ``scene-play-singletask-task1-v0`` (open the drawer and the window). The budget is sized for
-a 2-core CPU (about 12-15 minutes): 150 generated episodes, 3 x 256 networks and short phases. At this budget the
-paper's sparse Scene reward gives the fresh critic too little signal to show anything, so the demo trains with
-OGBench's dense singletask reward (``-(number of unsolved sub-tasks)``; ``--sparse`` restores the paper's
-setting). It is a demonstration of the pipeline, not a reproduction of the paper's numbers (those need the full
-1M + 1M-step runs of ``zoo_configs/`` on a GPU).
+1. makes the offline data if they are absent (the default, ``--preset lift``: 50 scripted demonstrations of
+   robomimic's Lift task on robosuite, synthetic and labelled so, never MH);
+2. trains FQL (conventional O2O: actor and critic offline) and FQL_CFP (Critic-Free Pretraining: the BC flow
+   actor offline, then a fresh critic with a short warm-up) on the same data, with the same budget and seed, in
+   two worker processes of one thread each (one per core);
+3. evaluates each with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes
+   that start from the same initial states at every evaluation point) after the offline phase, after the CFP
+   warm-up and every ``--eval-every`` online steps, and prints each evaluation as it lands;
+4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals), ``summary.json`` and, per algorithm,
+   ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
+   fine-tuning raised the success rate beyond the 95% intervals.
+
+It is a demonstration sized for a 2-core CPU (about 15 minutes), not a reproduction of the paper's numbers (those
+need the 1M + 1M-step runs of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured study behind these
+settings. Each worker uses one thread whatever the machine, so a busy core slows the job down proportionally
+instead of by 10x (two multi-threaded torch processes on two cores slow each other 10-40x).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import multiprocessing
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+ARMS: tuple[str, ...] = ("fql", "fql_cfp")
+"""The two algorithms compared: FQL (conventional O2O) and FQL_CFP."""
 
-def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate.
 
-    :param successes: number of successful episodes
-    :param trials: number of episodes
-    :param z: normal quantile (1.96 for 95%)
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """A task with its data and budget.
+
+    :param env: the env id
+    :param source: how the data are made: ``robomimic-scripted`` (scripted demos) or ``ogbench`` (play data)
+    :param episodes: episodes (demos) to generate
+    :param alpha: FQL's distillation weight
+    :param net_arch: hidden widths of every network
+    :param batch_size: minibatch size
+    :param offline_steps: offline updates
+    :param warmup_steps: CFP warm-up updates
+    :param online_steps: online env steps
+    :param eval_every: online env steps between evaluations
+    :param eval_episodes: episodes per evaluation
+    """
+
+    env: str
+    source: str
+    episodes: int
+    alpha: float
+    net_arch: tuple[int, ...]
+    batch_size: int
+    offline_steps: int
+    warmup_steps: int
+    online_steps: int
+    eval_every: int
+    eval_episodes: int
+
+
+PRESETS: dict[str, Preset] = {
+    "lift": Preset(
+        env="lift-mh-low_dim",
+        source="robomimic-scripted",
+        episodes=50,
+        alpha=1000.0,
+        net_arch=(128, 128),
+        batch_size=128,
+        offline_steps=10_000,
+        warmup_steps=2_000,
+        online_steps=20_000,
+        eval_every=10_000,
+        eval_episodes=50,
+    ),
+}
+"""The job's settings, chosen by measurement (``docs/results.md``)."""
+
+
+def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate (scipy's ``binomtest``).
+
+    :param successes: successful episodes
+    :param trials: episodes
     """
     if trials == 0:
-        return 0.0, 0.0
-    p = successes / trials
-    denom = 1 + z**2 / trials
-    centre = (p + z**2 / (2 * trials)) / denom
-    half = z * np.sqrt(p * (1 - p) / trials + z**2 / (4 * trials**2)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+        return 0.0, 1.0
+    from scipy.stats import binomtest
+
+    ci = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
-def evaluate_success(model, env_id: str, episodes: int, seed: int, **env_kwargs) -> float:
-    """Success rate over ``episodes`` episodes of a fresh env, with the stochastic policy and open-loop chunks."""
+def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """Generate the offline data if they are absent; return the ``dataset`` and ``dataset_kwargs`` to train on."""
+    data_dir = Path(args.data_dir)
+    if args.source == "robomimic-scripted":
+        path = data_dir / f"lift_scripted_{args.episodes}_seed{args.seed}.hdf5"
+        if path.is_file():
+            print(f"[data] using {path}")
+        else:
+            from sb3_cfp.sources.robomimic.generate import generate_scripted_demos
+
+            print(f"[data] generating {args.episodes} scripted Lift demos into {path} (synthetic, not MH)")
+            result = generate_scripted_demos("lift", args.episodes, path, seed=args.seed)
+            print(f"[data] {result.written} demos ({result.successes}/{result.attempted} scripted successes) in "
+                  f"{result.seconds:.0f} s")  # fmt: skip
+        return str(path), {}
+    if args.source == "ogbench":
+        from sb3_cfp.sources.ogbench.facts import domain_of
+        from sb3_cfp.sources.ogbench.generate import generate_play_dataset
+        from sb3_cfp.sources.ogbench.load import count_shards
+
+        try:
+            count_shards(args.env, dataset_dir=data_dir)
+            print(f"[data] using the OGBench files in {data_dir}")
+        except FileNotFoundError:
+            print(f"[data] generating {args.episodes} {domain_of(args.env)} play episodes into {data_dir}")
+            generate_play_dataset(domain_of(args.env), out_dir=data_dir, num_episodes=args.episodes, seed=args.seed)
+        return args.env, {"dataset_dir": str(data_dir)}
+    raise ValueError(f"unknown data source {args.source!r}; expected 'robomimic-scripted' or 'ogbench'")
+
+
+def build_model(algo: str, settings: dict[str, Any]) -> Any:
+    """The model of one arm, from the job's settings (seeded: the same settings give the same initial weights).
+
+    :param algo: ``fql`` or ``fql_cfp`` (or ``qcfql`` / ``qcfql_cfp``)
+    :param settings: the job's settings (see :func:`main`)
+    """
     import gymnasium as gym
 
-    env = gym.make(env_id, **env_kwargs)
-    successes = 0
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        state, start, done, info = None, np.array([True]), False, {}
-        while not done:
-            action, state = model.predict(obs[None], state=state, episode_start=start)
-            start = np.array([False])
-            obs, _, terminated, truncated, info = env.step(action[0])
-            done = terminated or truncated
-        successes += int(bool(info.get("success", info.get("is_success", False))))
-    env.close()
-    return successes / episodes
+    from sb3_cfp import registry
+
+    kwargs: dict[str, Any] = dict(
+        dataset=settings["dataset"],
+        dataset_kwargs=settings["dataset_kwargs"],
+        offline_steps=settings["offline_steps"],
+        alpha=settings["alpha"],
+        batch_size=settings["batch_size"],
+        policy_kwargs=dict(net_arch=list(settings["net_arch"]), n_critics=2),
+        phase_log_interval=max(1, settings["offline_steps"] // 10),
+        seed=settings["seed"],
+    )
+    cls = registry.algorithm_class(algo)
+    if cls.paradigm == "cfp":
+        kwargs["warmup_steps"] = settings["warmup_steps"]
+    return cls("MlpPolicy", gym.make(settings["env"], **settings["env_kwargs"]), **kwargs)
 
 
-def plot_curve(points: list[dict], path: Path, title: str, bc_rate: float | None = None) -> None:
+def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
+    """One worker: train ``algo`` through its phases with evaluations; write its records into ``out/algo``."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import gymnasium as gym
+    import torch as th
+
+    th.set_num_threads(1)
+    from sb3_cfp.common.callbacks import PhaseCallback, PhaseEvalCallback
+
+    folder = Path(out) / algo
+    folder.mkdir(parents=True, exist_ok=True)
+    env_kwargs = settings["env_kwargs"]
+    model = build_model(algo, settings)
+    evaluation = PhaseEvalCallback(
+        gym.make(settings["env"], **env_kwargs),
+        n_eval_episodes=settings["eval_episodes"],
+        eval_freq=settings["eval_every"],
+        log_path=folder / "evaluations.json",
+        eval_seed=10_000 + settings["seed"],
+    )
+    clock = {"start": time.time()}
+
+    class Timings(PhaseCallback):
+        """Wall time of each phase, and a status file the parent reads for progress."""
+
+        def _on_phase_end(self, phase: str) -> bool:
+            clock[phase] = time.time()
+            return True
+
+        def _on_update(self) -> bool:
+            if self.model._n_updates % 500 == 0:
+                status = {"phase": str(self.model.phase), "updates": self.model._n_updates, "steps": self.num_timesteps}
+                (folder / "status.json").write_text(json.dumps(status))
+            return True
+
+    timings = Timings()
+    model.learn(settings["online_steps"], callback=[timings, evaluation])
+    clock["end"] = time.time()
+    model.save(folder / "model.zip")
+    marks = ["start", *(p for p in ("offline", "warmup") if p in clock), "end"]
+    phases = {f"{a}->{b}": clock[b] - clock[a] for a, b in zip(marks, marks[1:])}
+    (folder / "timings.json").write_text(
+        json.dumps({"seconds": phases, "total_s": clock["end"] - clock["start"], "updates": model._n_updates})
+    )
+
+
+def _records(out: Path, algo: str) -> list[dict[str, Any]]:
+    path = out / algo / "evaluations.json"
+    try:
+        return json.loads(path.read_text()) if path.is_file() else []
+    except json.JSONDecodeError:  # a file being replaced right now
+        return []
+
+
+def _describe(record: dict[str, Any]) -> str:
+    k, n = int(sum(record["successes"])), len(record["successes"])
+    low, high = wilson_interval(k, n)
+    return f"{k}/{n} = {k / max(n, 1):.2f} [95% CI {low:.2f}, {high:.2f}]"
+
+
+def summarise(out: Path, arms: tuple[str, ...]) -> dict[str, Any]:
+    """Per arm: the success after pretraining (after the warm-up for CFP too) and at the end, with Wilson CIs."""
+    summary: dict[str, Any] = {}
+    for algo in arms:
+        records = _records(out, algo)
+        if not records:
+            continue
+        first, last = records[0], records[-1]
+        k0, n0 = int(sum(first["successes"])), len(first["successes"])
+        k1, n1 = int(sum(last["successes"])), len(last["successes"])
+        ci0, ci1 = wilson_interval(k0, n0), wilson_interval(k1, n1)
+        summary[algo] = {
+            "after_pretraining": {"successes": k0, "episodes": n0, "rate": k0 / n0, "ci95": ci0},
+            "final": {
+                "successes": k1, "episodes": n1, "rate": k1 / n1, "ci95": ci1, "online_steps": last["num_timesteps"]
+            },
+            "improved_beyond_ci": ci1[0] > ci0[1],
+            "evaluations": [
+                {"label": r["label"], "online_steps": r["num_timesteps"], "successes": int(sum(r["successes"])),
+                 "episodes": len(r["successes"])}
+                for r in records
+            ],
+        }  # fmt: skip
+    return summary
+
+
+def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
+    """Success rate vs online env steps, 95% Wilson bands; hollow markers: right after the offline phase."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = np.array([p["online_steps"] for p in points])
-    rate = np.array([p["success_rate"] for p in points])
-    low = np.array([p["ci95"][0] for p in points])
-    high = np.array([p["ci95"][1] for p in points])
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(steps, rate, marker="o", label="FQL_CFP success rate")
-    ax.fill_between(steps, low, high, alpha=0.25, label="95% CI (Wilson)")
-    if bc_rate is not None:
-        ax.axhline(bc_rate, color="gray", linestyle="--", label="after critic-free pretraining")
-    ax.set_xlabel("online environment steps (0 = after offline + warm-up)")
-    ax.set_ylabel("success rate")
+    colors = {"fql": "#d95f02", "fql_cfp": "#1b9e77"}
+    names = {"fql": "FQL (O2O)", "fql_cfp": "FQL_CFP (CFP)"}
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for algo in arms:
+        records = _records(out, algo)
+        if not records:
+            continue
+        offline = [r for r in records if r["label"] == "after_offline"]
+        curve = [r for r in records if r["label"] != "after_offline" or algo == "fql"]
+        steps = np.array([r["num_timesteps"] for r in curve], dtype=float)
+        rates = np.array([np.mean(r["successes"]) for r in curve])
+        cis = np.array([wilson_interval(int(sum(r["successes"])), len(r["successes"])) for r in curve])
+        ax.plot(steps, rates, marker="o", color=colors.get(algo), label=names.get(algo, algo))
+        ax.fill_between(steps, cis[:, 0], cis[:, 1], color=colors.get(algo), alpha=0.18)
+        for r in offline:
+            ax.plot([0], [np.mean(r["successes"])], marker="o", markerfacecolor="none", markersize=9,
+                    color=colors.get(algo), linestyle="none")  # fmt: skip
+    ax.set_xlabel("online environment steps (0: after offline pretraining; CFP: after its warm-up)")
+    ax.set_ylabel("success rate (95% Wilson CI)")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left")
     fig.tight_layout()
+    path = out / "learning_curve.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return path
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="scene-play-singletask-task1-v0")
-    parser.add_argument("--data-dir", type=Path, default=Path("data/ogbench-quickstart"))
-    parser.add_argument("--episodes", type=int, default=150, help="play episodes to generate if data are absent")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--offline-steps", type=int, default=10_000)
-    parser.add_argument("--warmup-steps", type=int, default=5_000)
-    parser.add_argument("--online-steps", type=int, default=3_000)
-    parser.add_argument("--eval-every", type=int, default=1_500)
-    parser.add_argument("--eval-episodes", type=int, default=20)
-    parser.add_argument("--sparse", action="store_true", help="the paper's sparse Scene reward (default: dense)")
-    parser.add_argument("--width", type=int, default=256)
-    parser.add_argument("--depth", type=int, default=3)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--alpha", type=float, default=300.0, help="paper value for scene")
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_cfp.quickstart", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--preset", default="lift", choices=sorted(PRESETS), help="task, data and budget")
+    parser.add_argument("--env", default=None, help="env id (default: the preset's)")
+    parser.add_argument("--source", default=None, choices=["robomimic-scripted", "ogbench"])
+    parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"))
+    for name in ("episodes", "offline-steps", "warmup-steps", "online-steps", "eval-every", "eval-episodes",
+                 "batch-size"):  # fmt: skip
+        parser.add_argument(f"--{name}", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--alpha", type=float, default=None, help="default: the preset's")
+    parser.add_argument("--net-arch", type=int, nargs="+", default=None, help="hidden widths (default: the preset's)")
+    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env arguments")
+    parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=["fql", "fql_cfp", "qcfql", "qcfql_cfp"])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--sequential", action="store_true", help="run the algorithms one after the other")
     parser.add_argument("--out", type=Path, default=Path("results/quickstart"))
-    args = parser.parse_args(argv)
+    return parser
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import torch as th
 
-    th.set_num_threads(args.threads)
-    import gymnasium as gym
-    from stable_baselines3.common.callbacks import BaseCallback
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the job (see the module docstring); return the summary.
 
-    from sb3_cfp import FQL_CFP
-    from sb3_cfp.sources.ogbench.facts import domain_of
-    from sb3_cfp.sources.ogbench.generate import generate_play_dataset
-    from sb3_cfp.sources.ogbench.load import load_ogbench
-
-    t0 = time.time()
+    :param argv: command-line arguments (default: ``sys.argv[1:]``)
+    """
+    args = build_parser().parse_args(argv)
+    preset = PRESETS[args.preset]
+    for field in dataclasses.fields(Preset):
+        if getattr(args, field.name, None) is None:
+            setattr(args, field.name, getattr(preset, field.name))
+    start = time.time()
     args.out.mkdir(parents=True, exist_ok=True)
-    domain = domain_of(args.env)
-    try:
-        load_ogbench(args.env, dataset_dir=args.data_dir, sparse=args.sparse)
-        print(f"[data] using the dataset in {args.data_dir}")
-    except FileNotFoundError:
-        print(f"[data] generating {args.episodes} {domain} play episodes into {args.data_dir} ({args.workers} workers)")
-        generate_play_dataset(
-            domain, out_dir=args.data_dir, num_episodes=args.episodes, seed=args.seed, num_workers=args.workers
-        )
-    print(f"[data] ready after {time.time() - t0:.0f} s")
-
-    model = FQL_CFP(
-        "MlpPolicy",
-        gym.make(args.env, sparse=args.sparse),
-        dataset=args.env,
-        dataset_kwargs={"dataset_dir": str(args.data_dir), "sparse": args.sparse},
-        offline_steps=args.offline_steps,
-        warmup_steps=args.warmup_steps,
-        alpha=args.alpha,
-        batch_size=args.batch_size,
-        policy_kwargs=dict(net_arch=[args.width] * args.depth),
-        phase_log_interval=1000,
-        seed=args.seed,
-        verbose=1,
-    )
-    points: list[dict] = []
-
-    def record(online_steps: int) -> None:
-        rate = evaluate_success(
-            model, args.env, args.eval_episodes, seed=10_000 + len(points) * 100, sparse=args.sparse
-        )
-        k = int(round(rate * args.eval_episodes))
-        points.append(
-            {
-                "online_steps": online_steps,
-                "success_rate": rate,
-                "ci95": wilson_interval(k, args.eval_episodes),
-                "elapsed_s": time.time() - t0,
-            }
-        )
-        print(f"[eval] online step {online_steps:>6}: success rate {rate:.2f} ({k}/{args.eval_episodes})")
-
-    model.pretrain_bc()
-    bc_rate = evaluate_success(model, args.env, args.eval_episodes, seed=9_000, sparse=args.sparse)
-    print(f"[eval] after critic-free pretraining (BC only): success rate {bc_rate:.2f}")
-
-    class PeriodicEval(BaseCallback):
-        def _on_training_start(self) -> None:
-            record(0)  # after the warm-up (it runs before this callback)
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps % args.eval_every == 0:
-                record(self.num_timesteps)
-            return True
-
-    model.learn(args.online_steps, callback=PeriodicEval(), log_interval=10)
-    result = {
-        "after_offline_success_rate": bc_rate,
-        "env": args.env,
-        "algorithm": "FQL_CFP",
-        "settings": vars(args) | {"data_dir": str(args.data_dir), "out": str(args.out)},
-        "evaluations": points,
-        "wall_time_s": time.time() - t0,
-    }
-    (args.out / "evaluations.json").write_text(json.dumps(result, indent=2))
-    plot_curve(points, args.out / "learning_curve.png", f"FQL_CFP on {args.env}", bc_rate)
-    model.save(args.out / "fql_cfp_model.zip")
+    dataset, dataset_kwargs = ensure_data(args)
+    print(f"[data] ready after {time.time() - start:.0f} s")
+    settings = {
+        "env": args.env, "env_kwargs": args.env_kwargs, "dataset": dataset, "dataset_kwargs": dataset_kwargs,
+        "offline_steps": args.offline_steps, "warmup_steps": args.warmup_steps, "online_steps": args.online_steps,
+        "eval_every": args.eval_every, "eval_episodes": args.eval_episodes, "alpha": args.alpha,
+        "net_arch": tuple(args.net_arch), "batch_size": args.batch_size, "seed": args.seed,
+    }  # fmt: skip
+    arms = tuple(args.arms)
     print(
-        f"[done] success rate {bc_rate:.2f} after pretraining -> {points[0]['success_rate']:.2f} after warm-up -> "
-        f"{points[-1]['success_rate']:.2f}"
-        f" after {args.online_steps} online steps; {time.time() - t0:.0f} s; outputs in {args.out}"
+        f"[train] {' and '.join(arms)} on {args.env}: {args.offline_steps} offline updates, {args.warmup_steps} "
+        f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "
+        f"point; {'one after the other' if args.sequential else 'in parallel, one thread each'}"
     )
+    context = multiprocessing.get_context("spawn")
+    workers = [context.Process(target=run_arm, args=(algo, settings, str(args.out)), name=algo) for algo in arms]
+    pending = list(workers)
+    running: list[Any] = []
+    shown: dict[str, int] = {algo: 0 for algo in arms}
+    last_status = 0.0
+    while pending or running:
+        while pending and (not running or not args.sequential):
+            worker = pending.pop(0)
+            worker.start()
+            running.append(worker)
+        time.sleep(2.0)
+        for algo in arms:
+            records = _records(args.out, algo)
+            for record in records[shown[algo] :]:
+                print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
+                      f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
+            shown[algo] = len(records)
+        if time.time() - last_status > 60:
+            last_status = time.time()
+            for algo in arms:
+                status = args.out / algo / "status.json"
+                if status.is_file():
+                    try:
+                        s = json.loads(status.read_text())
+                    except json.JSONDecodeError:
+                        continue
+                    print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} "
+                          f"updates, {s['steps']} online steps", flush=True)  # fmt: skip
+        for worker in list(running):
+            if not worker.is_alive():
+                worker.join()
+                running.remove(worker)
+                if worker.exitcode != 0:
+                    for other in running + pending:
+                        if other.is_alive():
+                            other.terminate()
+                    raise RuntimeError(f"the {worker.name} worker failed (exit code {worker.exitcode}); see above")
+    summary = summarise(args.out, arms)
+    curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}")
+    record = {"settings": settings, "arms": summary, "wall_time_s": time.time() - start}
+    (args.out / "summary.json").write_text(json.dumps(record, indent=2))
+    print(f"\n[done] {time.time() - start:.0f} s; outputs in {args.out} (learning_curve.png, summary.json)")
+    for algo, row in summary.items():
+        a, f = row["after_pretraining"], row["final"]
+        verdict = (
+            "rose beyond the 95% intervals" if row["improved_beyond_ci"] else "did not rise beyond the 95% intervals"
+        )
+        before, after = f"{a['successes']}/{a['episodes']} {_ci(a['ci95'])}", f"{f['successes']}/{f['episodes']}"
+        print(f"  {algo:<8} after pretraining {before} -> after {f['online_steps']} online steps {after} "
+              f"{_ci(f['ci95'])}: {verdict}")  # fmt: skip
+    print(f"  curve: {curve}")
+    return summary
+
+
+def _ci(ci: tuple[float, float]) -> str:
+    return f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
 if __name__ == "__main__":

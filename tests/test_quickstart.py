@@ -1,10 +1,14 @@
-"""The README's main job, at a tiny budget: all phases, evaluations, JSON and the learning-curve PNG."""
+"""The README's main job, at a tiny budget: both arms through all phases, every evaluation point, the curve, the
+summary, and an offline phase that changed the actor."""
 
 from __future__ import annotations
 
 import json
 
-from sb3_cfp.quickstart import main, wilson_interval
+import torch as th
+
+import sb3_cfp
+from sb3_cfp.quickstart import build_model, main, wilson_interval
 
 
 def test_wilson_interval() -> None:
@@ -12,20 +16,45 @@ def test_wilson_interval() -> None:
     assert low == 0.0 and 0.15 < high < 0.17
     low, high = wilson_interval(10, 20)
     assert low < 0.5 < high and abs((low + high) / 2 - 0.5) < 1e-9
+    assert wilson_interval(34, 50) == pytest_approx((0.542, 0.792))
+
+
+def pytest_approx(values: tuple[float, float]) -> object:
+    import pytest
+
+    return pytest.approx(values, abs=2e-3)
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
     out = tmp_path / "qs"
-    main(
+    summary = main(
         [
-            "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
-            "--offline-steps", "3", "--warmup-steps", "2", "--online-steps", "4", "--eval-every", "2",
-            "--eval-episodes", "1", "--width", "16", "--depth", "1", "--batch-size", "8", "--threads", "1",
-            "--out", str(out),
+            "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
+            "--offline-steps", "6", "--warmup-steps", "2", "--online-steps", "4", "--eval-every", "2",
+            "--eval-episodes", "2", "--net-arch", "16", "--batch-size", "8", "--alpha", "10",
+            "--env-kwargs", '{"max_episode_steps": 5}', "--out", str(out),
         ]
     )  # fmt: skip
-    result = json.loads((out / "evaluations.json").read_text())
-    assert [p["online_steps"] for p in result["evaluations"]] == [0, 2, 4]
-    assert 0.0 <= result["after_offline_success_rate"] <= 1.0
-    assert (out / "learning_curve.png").stat().st_size > 1000
-    assert (out / "fql_cfp_model.zip").exists()
+    labels = {
+        "fql": ["after_offline", "online", "online"],
+        "fql_cfp": ["after_offline", "after_warmup", "online", "online"],
+    }
+    for algo, expected in labels.items():
+        records = json.loads((out / algo / "evaluations.json").read_text())
+        assert [r["label"] for r in records] == expected
+        assert [r["num_timesteps"] for r in records][-2:] == [2, 4]
+        assert all(len(r["successes"]) == 2 and len(r["lengths"]) == 2 for r in records)
+        timings = json.loads((out / algo / "timings.json").read_text())
+        assert timings["total_s"] > 0 and "start->offline" in timings["seconds"]
+        row = summary[algo]
+        assert row["after_pretraining"]["episodes"] == 2 and row["final"]["online_steps"] == 4
+        assert isinstance(row["improved_beyond_ci"], bool)
+    assert json.loads((out / "summary.json").read_text())["arms"].keys() == {"fql", "fql_cfp"}
+    assert (out / "learning_curve.png").stat().st_size > 5000
+    # the offline phase changed the actor: the saved one differs from the same seeded initialisation
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    initial = build_model("fql_cfp", settings)
+    trained = sb3_cfp.load(out / "fql_cfp" / "model.zip")
+    assert trained.offline_updates == 6 and trained.warmup_updates == 2 and trained.phase == "online"
+    for a, b in zip(initial.policy.actor_bc_flow.parameters(), trained.policy.actor_bc_flow.parameters()):
+        assert a.shape == b.shape and not th.equal(a, b)

@@ -342,6 +342,8 @@ class PhaseEvalCallback(PhaseCallback):
     :param eval_every_updates: also evaluate every this many offline / warm-up updates (None: only at phase ends)
     :param deterministic: use the deterministic policy (the paper's protocol is stochastic)
     :param log_path: a JSON file for the records (None: keep them in memory only)
+    :param eval_seed: reseed the evaluation env with this before every evaluation, so that every evaluation point
+        starts from the same initial states (paired comparisons); None: the env's random stream runs on
     :param verbose: 1 prints each evaluation
     """
 
@@ -353,10 +355,18 @@ class PhaseEvalCallback(PhaseCallback):
         eval_every_updates: int | None = None,
         deterministic: bool = False,
         log_path: str | os.PathLike[str] | None = None,
+        eval_seed: int | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+        if not isinstance(eval_env, VecEnv):
+            single = eval_env if isinstance(eval_env, Monitor) else Monitor(eval_env)
+            eval_env = DummyVecEnv([lambda: single])
         self.eval_env = eval_env
+        self.eval_seed = eval_seed
         self.n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes, 1)
         self.eval_freq = int(eval_freq)
         self.eval_every_updates = (
@@ -393,6 +403,8 @@ class PhaseEvalCallback(PhaseCallback):
         from stable_baselines3.common.evaluation import evaluate_policy
 
         successes: list[float] = []
+        if self.eval_seed is not None:
+            self.eval_env.seed(self.eval_seed)
 
         def record_success(local: dict[str, Any], _: dict[str, Any]) -> None:
             if local["done"]:
