@@ -568,9 +568,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     ) -> SelfFlowAlgorithm:
         """Critic-free pretraining (CFP offline phase): the actor's offline loss only, the critic untouched.
 
-        :param steps: number of updates to run now (default: what remains of ``offline_steps``)
-        :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
-        :param callback: callbacks that observe the updates (see :meth:`pretrain`)
+        The arguments are those of :meth:`pretrain`.
         """
         if self.paradigm != "cfp":
             raise RuntimeError(

@@ -25,6 +25,12 @@ from sb3_cfp.common.validation import check_count, check_q_agg
 
 DEFAULT_ARCH = [512, 512, 512, 512]
 
+_SAVED_ARGUMENTS: tuple[str, ...] = (
+    "net_arch", "critic_arch", "n_critics", "horizon", "flow_steps", "q_agg", "actor_layer_norm", "critic_layer_norm",
+    "precision", "optimizer_class", "optimizer_kwargs",
+)  # fmt: skip
+"""Constructor arguments saved with the policy (SB3 rebuilds it from them when loading)."""
+
 
 def _widths(name: str, value: object) -> list[int]:
     if not isinstance(value, (list, tuple)) or not value:
@@ -164,20 +170,8 @@ class FlowPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            critic_arch=self.critic_arch,
-            n_critics=self.n_critics,
-            horizon=self.horizon,
-            flow_steps=self.flow_steps,
-            q_agg=self.q_agg,
-            actor_layer_norm=self.actor_layer_norm,
-            critic_layer_norm=self.critic_layer_norm,
-            precision=self.precision,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-            lr_schedule=self._dummy_schedule,
-        )
+        data.update({name: getattr(self, name) for name in _SAVED_ARGUMENTS})
+        data["lr_schedule"] = self._dummy_schedule
         return data
 
     # ------------------------------------------------------------------ acting

@@ -422,10 +422,10 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--num-episodes", type=int, default=None, help="train episodes (default: upstream size)")
     gen.add_argument("--max-episode-steps", type=int, default=DEFAULT_MAX_EPISODE_STEPS)
     gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--workers", type=int, default=1, help="worker processes")
-    gen.add_argument("--out", default=None, help=f"output dir (default: {DATA_DIR.describe()})")
+    gen.add_argument("--workers", dest="num_workers", type=int, default=1, help="worker processes")
+    gen.add_argument("--out", dest="out_dir", default=None, help=f"output dir (default: {DATA_DIR.describe()})")
     gen.add_argument("--overwrite", action="store_true", help="replace existing files")
-    gen.add_argument("--no-progress", action="store_true", help="no progress bar")
+    gen.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     return parser
 
 
@@ -436,18 +436,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: the exit status
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    options = vars(parser.parse_args(argv))
+    options.pop("command")  # the parser's destinations are generate_play_dataset's parameter names
     try:
-        result = generate_play_dataset(
-            args.env,
-            out_dir=args.out,
-            num_episodes=args.num_episodes,
-            max_episode_steps=args.max_episode_steps,
-            seed=args.seed,
-            num_workers=args.workers,
-            overwrite=args.overwrite,
-            progress=not args.no_progress,
-        )
+        result = generate_play_dataset(**options)
     except (ValueError, FileExistsError) as exc:
         parser.error(str(exc))
     print(
