@@ -14,13 +14,15 @@ only its actor objective.
 
 from __future__ import annotations
 
+import inspect
 import io
 import os
 import pathlib
 import time
+import warnings
 from collections import defaultdict
 from collections.abc import Iterable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -41,6 +43,7 @@ from sb3_cfp.common.checkpoints import (
     checkpoint_class_name,
     checkpoint_family,
     checkpoint_header,
+    restore_buffer_rng_state,
     restore_rng_state,
     write_atomic,
     zip_path,
@@ -49,13 +52,16 @@ from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import polyak_update_, td_loss
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
+from sb3_cfp.common.precision import check_precision
 from sb3_cfp.common.validation import (
     check_count,
     check_env_id,
+    check_no_memory_optimisation,
     check_offline_ratio,
     check_positive_real,
     check_q_agg,
     check_real,
+    check_replay_buffer_class,
 )
 from sb3_cfp.datasets import DatasetRef, check_spaces
 
@@ -64,6 +70,33 @@ SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
 
 class DivergenceError(RuntimeError):
     """Training produced a non-finite loss or gradient; the update was not applied."""
+
+
+class StepNoise(NamedTuple):
+    """Every random draw of one update, made before the losses (so the loss function holds no RNG and compiles).
+
+    :param target: the TD-target policy noise at ``s_{t+h}`` (``policy.target_noise``); None without a critic
+    :param x0: the start of the BC flow path (B, D)
+    :param t: the BC flow time (B, 1)
+    :param z: the actor's sample noise (B, D): the one-step policy's, or the Euler start of the Q-loss
+    """
+
+    target: th.Tensor | None
+    x0: th.Tensor
+    t: th.Tensor
+    z: th.Tensor
+
+
+def base_arguments(arguments: dict[str, Any]) -> dict[str, Any]:
+    """The arguments of :meth:`FlowOffPolicyAlgorithm.__init__` among a subclass constructor's ``locals()``.
+
+    Algorithm constructors list every argument explicitly (as SB3's do, for IDEs and autodoc) and pass the shared
+    ones on with ``super().__init__(**base_arguments(locals()))``.
+
+    :param arguments: ``locals()`` of the subclass's ``__init__``
+    """
+    names = inspect.signature(FlowOffPolicyAlgorithm.__init__).parameters
+    return {name: value for name, value in arguments.items() if name in names and name != "self"}
 
 
 class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -100,13 +133,23 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         QC reference's ``--dataset_replace_interval``). None loads every shard at once
     :param divergence_guard: stop with a :class:`DivergenceError` (naming the phase, the update and the loss term)
         as soon as a loss or the gradient norm is not finite, before the update is applied
+    :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights, fp32 optimiser state and fp32 losses,
+        Q values, TD targets and LayerNorm statistics (``docs/benchmarks.md`` compares the learning curves)
+    :param compile_update: compile the loss function with ``torch.compile`` (True, or a ``torch.compile`` mode such
+        as ``"max-autotune-no-cudagraphs"`` or, on a GPU, ``"reduce-overhead"`` for CUDA graphs); the first update of
+        each graph takes a minute or two. If compilation fails, training goes on eagerly with a warning
     :param action_noise: optional extra exploration noise (the references use none)
-    :param policy_kwargs: extra policy arguments (``net_arch``, ``n_critics``, ...)
+    :param replay_buffer_class: a :class:`~sb3_cfp.common.buffers.ChunkReplayBuffer` subclass (None: that class)
+    :param replay_buffer_kwargs: extra keyword arguments of the replay buffer (``horizon``, ``gamma`` and
+        ``offline_ratio`` are the algorithm's)
+    :param optimize_memory_usage: must be False: the chunk sampler needs ``next_observations`` stored apart
+    :param policy_kwargs: extra policy arguments (``net_arch`` as a list or ``dict(pi=[...], qf=[...])``,
+        ``n_critics``, ...)
     :param stats_window_size: SB3 episode statistics window
     :param tensorboard_log: tensorboard log directory
     :param verbose: 0, 1 (info) or 2 (debug)
     :param seed: random seed
-    :param device: torch device
+    :param device: torch device (on a CUDA device, TF32 matmuls are switched on for the process)
     :param _init_setup_model: build the networks at construction (SB3 ``load`` passes False)
     """
 
@@ -120,11 +163,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self,
         policy: str | type[FlowPolicy],
         env: GymEnv | str,
-        dataset: Any = None,
-        dataset_kwargs: dict[str, Any] | None = None,
-        offline_steps: int = 1_000_000,
-        warmup_steps: int | None = None,
-        warmup_q_loss: bool = True,
         learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 0,
@@ -133,6 +171,23 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         gamma: float = 0.99,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ChunkReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
+        dataset: Any = None,
+        dataset_kwargs: dict[str, Any] | None = None,
+        offline_steps: int = 1_000_000,
+        warmup_steps: int | None = None,
+        warmup_q_loss: bool = True,
         horizon: int | None = None,
         flow_steps: int | None = None,
         q_agg: str = "mean",
@@ -140,14 +195,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         phase_log_interval: int = 1000,
         offline_shard_interval: int | None = None,
         divergence_guard: bool = True,
-        action_noise: ActionNoise | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
+        precision: str = "fp32",
+        compile_update: bool | str = False,
     ) -> None:
         self.env_id = check_env_id(env) if isinstance(env, str) else None
         super().__init__(
@@ -162,7 +211,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             train_freq=train_freq,
             gradient_steps=gradient_steps,
             action_noise=action_noise,
-            replay_buffer_class=ChunkReplayBuffer,
+            replay_buffer_class=check_replay_buffer_class(replay_buffer_class),
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=check_no_memory_optimisation(optimize_memory_usage),
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -197,8 +248,17 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             None if offline_shard_interval is None else check_count("offline_shard_interval", offline_shard_interval, 1)
         )
         self.divergence_guard = bool(divergence_guard)
+        self.compile_update = compile_update if isinstance(compile_update, str) else bool(compile_update)
+        self._compiled_losses: Any = None
         self.offline_shard = 0
-        self.policy_kwargs.update(horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg)
+        self.policy_kwargs.update(
+            horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg, precision=check_precision(precision)
+        )
+        owned = sorted({"horizon", "gamma", "offline_ratio"} & set(self.replay_buffer_kwargs))
+        if owned:
+            raise ValueError(
+                f"set {owned} on the algorithm, not in replay_buffer_kwargs (the buffer gets them from it)"
+            )
         self.replay_buffer_kwargs.update(horizon=self.horizon, gamma=self.gamma, offline_ratio=self.offline_ratio)
         self.phase_state = PhaseState(first_phase(self.paradigm, self.offline_steps))
         self._rollout_queue: ActionQueue | None = None
@@ -218,6 +278,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if self.replay_buffer_class is None or not issubclass(self.replay_buffer_class, ChunkReplayBuffer):
             raise TypeError("flow algorithms need a ChunkReplayBuffer (replay_buffer_class)")
         super()._setup_model()
+        if self.device.type == "cuda":
+            th.backends.cuda.matmul.allow_tf32 = True  # TF32 matmuls on a GPU: fp32 range, 10-bit mantissa inputs
         self.replay_buffer.seed(self.seed)
         self._create_aliases()
 
@@ -245,7 +307,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback"]
+        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback", "_compiled_losses"]
         return [*super()._excluded_save_params(), *excluded]
 
     def save(
@@ -265,8 +327,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param include: attributes to save although excluded by default (SB3 semantics)
         """
         self._checkpoint_header = checkpoint_header(type(self).__name__, self.family())
-        buffer = getattr(self, "replay_buffer", None)
-        self._rng_state = capture_rng_state(buffer.rng if isinstance(buffer, ChunkReplayBuffer) else None)
+        self._rng_state = capture_rng_state(getattr(self, "replay_buffer", None))
         if isinstance(path, io.BufferedIOBase):
             super().save(path, exclude, include)
             return
@@ -343,7 +404,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         )
         state = getattr(model, "_rng_state", None)
         if restore_rng and state is not None:
-            restore_rng_state(state, model.replay_buffer.rng)
+            restore_rng_state(state, model.replay_buffer)
         return model
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
@@ -356,8 +417,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         if not isinstance(self.replay_buffer, ChunkReplayBuffer):
             raise TypeError(f"{path!r} holds a {type(self.replay_buffer).__name__}, not a ChunkReplayBuffer")
         state = getattr(self, "_rng_state", None)
-        if state is not None and state.get("buffer") is not None:
-            self.replay_buffer.rng.bit_generator.state = state["buffer"]
+        if state is not None:
+            restore_buffer_rng_state(state, self.replay_buffer)
 
     @classmethod
     def from_pretrained(
@@ -507,9 +568,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     ) -> SelfFlowAlgorithm:
         """Critic-free pretraining (CFP offline phase): the actor's offline loss only, the critic untouched.
 
-        :param steps: number of updates to run now (default: what remains of ``offline_steps``)
-        :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
-        :param callback: callbacks that observe the updates (see :meth:`pretrain`)
+        The arguments are those of :meth:`pretrain`.
         """
         if self.paradigm != "cfp":
             raise RuntimeError(
@@ -651,23 +710,72 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self._rollout_episode_start = np.asarray(dones, dtype=bool).copy()
 
     # ------------------------------------------------------------------ the objective
-    def _actor_loss(self, batch: ChunkSamples, q_loss: bool) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The algorithm's actor objective on a batch. :param q_loss: include the Q-loss term."""
+    def _draw_noise(self, batch_size: int, critic: bool) -> StepNoise:
+        """The random draws of one update, in a fixed order: TD target, flow path start, flow time, actor noise.
+
+        :param batch_size: B
+        :param critic: the update trains the critic (draws the TD-target noise)
+        """
+        dim = self.policy.chunk_dim
+        target = self.policy.target_noise(batch_size) if critic else None
+        x0 = th.randn((batch_size, dim), device=self.device)
+        t = th.rand((batch_size, 1), device=self.device)
+        return StepNoise(target, x0, t, th.randn((batch_size, dim), device=self.device))
+
+    def _actor_loss(
+        self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The algorithm's actor objective on a batch.
+
+        :param batch: the minibatch
+        :param noise: the update's random draws
+        :param q_loss: include the Q-loss term
+        """
         raise NotImplementedError
 
-    def _critic_loss(self, batch: ChunkSamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def _critic_loss(self, batch: ChunkSamples, noise: StepNoise) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """The h-step TD loss of every algorithm (the FQL, QC and QCFQL critic losses of the paper's Implementation).
 
         ``y = sum_{i<h} gamma^i r_{t+i} + gamma^h * mask * agg_E Q_target(s_{t+h}, a')`` with
         ``a' = policy.sample_chunks(s_{t+h})`` (no gradient; for QC the best of N chosen by the online critic);
         samples whose chunk crosses an episode end before its last step get weight 0 (the mean still divides by
         E * B, as the references).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``noise.target`` drives ``a'``)
         """
         with th.no_grad():
-            next_actions = self.policy.sample_chunks(batch.next_observations)
+            next_actions = self.policy.sample_chunks(batch.next_observations, noise=noise.target)
         return td_loss(
             self.policy.critic, self.policy.critic_target, batch, next_actions, self.gamma**self.horizon, self.q_agg
         )
+
+    def _losses(
+        self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The total loss of one update and its logged terms: what ``compile_update`` compiles (no RNG inside).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws
+        :param critic: include the TD loss
+        :param q_loss: include the actor's Q-loss (with ``critic``)
+        """
+        actor_loss, info = self._actor_loss(batch, noise, q_loss=critic and q_loss)
+        info["actor_loss"] = actor_loss.detach()
+        if not critic:
+            return actor_loss, info
+        critic_loss, critic_info = self._critic_loss(batch, noise)
+        # the terms are summed directly: Inductor (torch 2.13, CPU) drops the gradient of a zero accumulator
+        return critic_loss + actor_loss, {**critic_info, **info}
+
+    def _loss_function(self) -> Any:
+        """:meth:`_losses`, compiled when ``compile_update`` asks for it (built once per model)."""
+        if not self.compile_update:
+            return self._losses
+        if self._compiled_losses is None:
+            mode = self.compile_update if isinstance(self.compile_update, str) else None
+            self._compiled_losses = th.compile(self._losses, mode=mode, dynamic=False)
+        return self._compiled_losses
 
     def _q_term(
         self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
@@ -697,16 +805,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param critic: train the critic (TD loss, target update)
         :param q_loss: include the actor's Q-loss (needs ``critic``)
         """
-        info: dict[str, th.Tensor] = {}
-        total = th.zeros((), device=self.device)
-        if critic:
-            critic_loss, critic_info = self._critic_loss(batch)
-            total = total + critic_loss
-            info.update(critic_info)
-        actor_loss, actor_info = self._actor_loss(batch, q_loss=critic and q_loss)
-        info.update(actor_info)
-        info["actor_loss"] = actor_loss.detach()
-        total = total + actor_loss
+        noise = self._draw_noise(batch.observations.shape[0], critic)
+        total, info = self._compute_losses(batch, noise, critic, q_loss)
         policy = self.policy
         policy.actor_optimizer.zero_grad(set_to_none=True)
         if critic:
@@ -719,6 +819,23 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             policy.critic_optimizer.step()
         policy.actor_optimizer.step()
         return info
+
+    def _compute_losses(
+        self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        losses = self._loss_function()
+        if losses is self._losses:
+            return losses(batch, noise, critic, q_loss)
+        try:
+            return losses(batch, noise, critic, q_loss)
+        except Exception as exc:  # noqa: BLE001  (any compiler failure: fall back, loudly)
+            warnings.warn(
+                f"{type(self).__name__}: torch.compile of the update failed ({type(exc).__name__}: {exc}); "
+                "training goes on eagerly (compile_update=False)",
+                stacklevel=3,
+            )
+            self.compile_update, self._compiled_losses = False, None
+            return self._losses(batch, noise, critic, q_loss)
 
     def _check_finite(self, total: th.Tensor, info: dict[str, th.Tensor], critic: bool) -> None:
         """Raise :class:`DivergenceError` if the loss or the gradient norm is NaN or infinite (one host sync)."""

@@ -20,9 +20,43 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.flow import OneStepPolicy, VelocityField
 from sb3_cfp.common.networks import CriticEnsemble
+from sb3_cfp.common.precision import check_precision
 from sb3_cfp.common.validation import check_count, check_q_agg
 
 DEFAULT_ARCH = [512, 512, 512, 512]
+
+_SAVED_ARGUMENTS: tuple[str, ...] = (
+    "net_arch", "critic_arch", "n_critics", "horizon", "flow_steps", "q_agg", "actor_layer_norm", "critic_layer_norm",
+    "precision", "optimizer_class", "optimizer_kwargs",
+)  # fmt: skip
+"""Constructor arguments saved with the policy (SB3 rebuilds it from them when loading)."""
+
+
+def _widths(name: str, value: object) -> list[int]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ValueError(f"{name} must be a non-empty list of hidden widths, got {value!r}")
+    return [check_count(f"{name} width", width, 1) for width in value]
+
+
+def split_net_arch(
+    net_arch: list[int] | dict[str, list[int]] | None, critic_arch: list[int] | None = None
+) -> tuple[list[int], list[int]]:
+    """``(actor widths, critic widths)`` from a list (both) or SB3's ``dict(pi=[...], qf=[...])``.
+
+    :param net_arch: a list, a dict with keys ``pi`` and/or ``qf``, or None (4 x 512)
+    :param critic_arch: the critic's widths given apart (only with a list ``net_arch``)
+    :raises ValueError: for unknown keys, empty or non-positive widths, or both a dict and ``critic_arch``
+    """
+    if isinstance(net_arch, dict):
+        unknown = sorted(set(net_arch) - {"pi", "qf"})
+        if unknown:
+            raise ValueError(f"net_arch dict takes the keys 'pi' (actors) and 'qf' (critic), got {unknown}")
+        if critic_arch is not None:
+            raise ValueError("pass the critic's widths either as net_arch=dict(qf=...) or as critic_arch, not both")
+        actor = _widths("net_arch['pi']", net_arch.get("pi", DEFAULT_ARCH))
+        return actor, _widths("net_arch['qf']", net_arch.get("qf", actor))
+    actor = _widths("net_arch", DEFAULT_ARCH if net_arch is None else net_arch)
+    return actor, _widths("critic_arch", actor if critic_arch is None else critic_arch)
 
 
 class FlowPolicy(BasePolicy):
@@ -31,16 +65,19 @@ class FlowPolicy(BasePolicy):
     :param observation_space: flat Box observation space
     :param action_space: Box action space of one primitive action (A dims)
     :param lr_schedule: learning-rate schedule (one value for actor and critic, as in the references)
-    :param net_arch: hidden widths of the actor networks (reference: 4 x 512)
-    :param critic_arch: hidden widths of the critic (default: ``net_arch``)
+    :param net_arch: hidden widths: a list for every network (reference: 4 x 512), or SB3's
+        ``dict(pi=[...], qf=[...])`` for the actor networks (BC flow, one-step policy) and the critic apart
+    :param critic_arch: hidden widths of the critic (default: ``net_arch``); not together with a ``dict`` net_arch
     :param n_critics: critic ensemble size E
     :param horizon: action chunk length h (the networks see ``D = h * A`` action dims)
     :param flow_steps: Euler steps K of the BC flow
     :param q_agg: how target values (and best-of-N scores) aggregate the ensemble: 'mean' or 'min'
     :param actor_layer_norm: LayerNorm in actor hidden layers (reference: off)
     :param critic_layer_norm: LayerNorm in critic hidden layers (reference: on)
+    :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights (see :mod:`sb3_cfp.common.precision`)
     :param optimizer_class: optimiser class (Adam)
-    :param optimizer_kwargs: extra optimiser arguments
+    :param optimizer_kwargs: extra optimiser arguments (default for Adam on fp32 parameters: ``fused=True``, the
+        single-kernel implementation; pass ``fused=False`` for PyTorch's default)
     """
 
     has_one_step: ClassVar[bool] = False
@@ -51,7 +88,7 @@ class FlowPolicy(BasePolicy):
         observation_space: spaces.Space,
         action_space: spaces.Box,
         lr_schedule: Schedule,
-        net_arch: list[int] | None = None,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
         critic_arch: list[int] | None = None,
         n_critics: int = 2,
         horizon: int = 1,
@@ -59,6 +96,7 @@ class FlowPolicy(BasePolicy):
         q_agg: str = "mean",
         actor_layer_norm: bool = False,
         critic_layer_norm: bool = True,
+        precision: str = "fp32",
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -73,14 +111,16 @@ class FlowPolicy(BasePolicy):
             raise TypeError(f"flow policies need a flat Box observation space, got {observation_space}")
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise TypeError(f"flow policies need a flat Box action space, got {action_space}")
-        self.net_arch = list(DEFAULT_ARCH if net_arch is None else net_arch)
-        self.critic_arch = list(self.net_arch if critic_arch is None else critic_arch)
+        self.net_arch, self.critic_arch = split_net_arch(net_arch, critic_arch)
         self.n_critics = check_count("n_critics", n_critics, 1)
         self.horizon = check_count("horizon", horizon, 1)
         self.flow_steps = check_count("flow_steps", flow_steps, 1)
         self.q_agg = check_q_agg(q_agg)
         self.actor_layer_norm = actor_layer_norm
         self.critic_layer_norm = critic_layer_norm
+        self.precision = check_precision(precision)
+        if optimizer_class is th.optim.Adam and "fused" not in self.optimizer_kwargs:
+            self.optimizer_kwargs = {**self.optimizer_kwargs, "fused": True}
         self._warned_no_state = False
         self.obs_dim = int(observation_space.shape[0])
         self.primitive_action_dim = int(action_space.shape[0])
@@ -98,6 +138,9 @@ class FlowPolicy(BasePolicy):
         self.critic_target = self._make_critic()
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
+        for network in (self.actor_bc_flow, self.actor_onestep, self.critic, self.critic_target):
+            if network is not None:
+                network.precision = self.precision
         self.actor_optimizer = self.optimizer_class(self.actor_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
         self.critic_optimizer = self.optimizer_class(
             self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
@@ -127,19 +170,8 @@ class FlowPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            critic_arch=self.critic_arch,
-            n_critics=self.n_critics,
-            horizon=self.horizon,
-            flow_steps=self.flow_steps,
-            q_agg=self.q_agg,
-            actor_layer_norm=self.actor_layer_norm,
-            critic_layer_norm=self.critic_layer_norm,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-            lr_schedule=self._dummy_schedule,
-        )
+        data.update({name: getattr(self, name) for name in _SAVED_ARGUMENTS})
+        data["lr_schedule"] = self._dummy_schedule
         return data
 
     # ------------------------------------------------------------------ acting
@@ -154,8 +186,20 @@ class FlowPolicy(BasePolicy):
             return th.zeros(shape, device=self.device)
         return th.randn(shape, device=self.device)
 
-    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        """Action chunks for a batch of observations, in [-1, 1], shape (B, h * A). Algorithm specific."""
+    def target_noise(self, batch_size: int) -> th.Tensor:
+        """The noise :meth:`sample_chunks` consumes for ``batch_size`` states: (B, D) (QC: (B, N, D)).
+
+        :param batch_size: B
+        """
+        return self.sample_noise((batch_size,))
+
+    def sample_chunks(self, obs: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None) -> th.Tensor:
+        """Action chunks for a batch of observations, in [-1, 1], shape (B, h * A). Algorithm specific.
+
+        :param obs: (B, obs_dim)
+        :param deterministic: see :meth:`predict`
+        :param noise: the noise to use (:meth:`target_noise`'s shape), e.g. drawn ahead by an update; None draws it
+        """
         raise NotImplementedError
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
