@@ -117,6 +117,8 @@ def test_interrupted_run_continues_from_its_checkpoint(
     record = check_record(folder, "cfp")
     assert record["resumed_from"] == saved
     assert (folder / "progress.attempt2.csv").is_file()
+    first_record = read_json(folder / "evaluations.attempt1.json")  # the failed attempt's record, kept
+    assert first_record["status"] == "running" and first_record["evaluations"][0]["phase"] == "offline"
     ref_folder = uninterrupted
     ref_state, state = policy_state(ref_folder / "model.zip"), policy_state(folder / "model.zip")
     ref_record = read_json(ref_folder / "evaluations.json")

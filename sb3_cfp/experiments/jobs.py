@@ -459,6 +459,9 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
             },
         )
     status = StatusFile(run.folder / "status.json", config.config_hash, {"run_id": config.run_id})
+    earlier = run.folder / "evaluations.json"
+    if earlier.is_file():  # an unfinished attempt's record is kept; this attempt continues from its checkpoint
+        os.replace(earlier, run.folder / f"evaluations.attempt{status.attempt}.json")
     status.start()
     _note_threads(status)
     try:
