@@ -117,6 +117,22 @@ def test_phase_eval_callback_follows_the_protocol(tmp_path: Path, key: str) -> N
     assert json.loads((tmp_path / "e.json").read_text()) == callback.records
 
 
+@pytest.mark.parametrize("key", ["fql_cfp", "qc"])
+@pytest.mark.parametrize("eval_seed", [None, 7])
+def test_evaluations_do_not_change_training(key: str, eval_seed: int | None) -> None:
+    """Evaluating (with or without a seed) leaves the random streams of training as they were."""
+
+    def trained(callback: PhaseEvalCallback | None) -> list[th.Tensor]:
+        model = make_model(key, offline_steps=4, warmup_steps=2, seed=3, learning_starts=2)
+        model.learn(8, callback=callback)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    callback = PhaseEvalCallback(PointEnv(max_steps=5), n_eval_episodes=2, eval_freq=3, eval_seed=eval_seed)
+    evaluated, plain = trained(callback), trained(None)
+    assert len(callback.records) >= 3
+    assert all(th.equal(a, b) for a, b in zip(evaluated, plain))
+
+
 def test_vecnormalize_is_refused() -> None:
     env = VecNormalize(DummyVecEnv([PointEnv]))
     with pytest.raises(ValueError, match="does not support VecNormalize"):

@@ -22,7 +22,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_cfp.common.checkpoints import write_atomic
+from sb3_cfp.common.checkpoints import isolated_rng, write_atomic
 from sb3_cfp.common.validation import check_count
 
 
@@ -342,8 +342,10 @@ class PhaseEvalCallback(PhaseCallback):
     :param eval_every_updates: also evaluate every this many offline / warm-up updates (None: only at phase ends)
     :param deterministic: use the deterministic policy (the paper's protocol is stochastic)
     :param log_path: a JSON file for the records (None: keep them in memory only)
-    :param eval_seed: reseed the evaluation env with this before every evaluation, so that every evaluation point
-        starts from the same initial states (paired comparisons); None: the env's random stream runs on
+    :param eval_seed: reseed the evaluation env and the policy's noise with this before every evaluation, so that
+        every evaluation point starts from the same initial states (paired comparisons); None: the env's random
+        stream runs on. Either way an evaluation runs inside :func:`~sb3_cfp.common.checkpoints.isolated_rng`: the
+        random streams of training are the same with or without evaluations
     :param verbose: 1 prints each evaluation
     """
 
@@ -411,15 +413,16 @@ class PhaseEvalCallback(PhaseCallback):
                 info = local["info"]
                 successes.append(float(bool(info.get("is_success", info.get("success", False)))))
 
-        returns, lengths = evaluate_policy(
-            self.model,
-            self.eval_env,
-            n_eval_episodes=self.n_eval_episodes,
-            deterministic=self.deterministic,
-            return_episode_rewards=True,
-            callback=record_success,
-            warn=False,
-        )
+        with isolated_rng(self.eval_seed):
+            returns, lengths = evaluate_policy(
+                self.model,
+                self.eval_env,
+                n_eval_episodes=self.n_eval_episodes,
+                deterministic=self.deterministic,
+                return_episode_rewards=True,
+                callback=record_success,
+                warn=False,
+            )
         model = self.model
         record = {
             "label": label,

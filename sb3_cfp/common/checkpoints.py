@@ -12,13 +12,14 @@ numpy global generators (policy noise, flow noise) and the replay buffer's own i
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import pathlib
 import random
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -196,6 +197,27 @@ def restore_rng_state(state: dict[str, Any], buffer: Any = None) -> None:
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
     restore_buffer_rng_state(state, buffer)
+
+
+@contextlib.contextmanager
+def isolated_rng(seed: int | None = None) -> Iterator[None]:
+    """Run a block (an evaluation) without touching the random streams of training.
+
+    The torch, numpy (global) and Python ``random`` states are recorded, seeded with ``seed`` for the block when it
+    is given, and put back afterwards, so a run draws the same numbers whether or not (and however often) it is
+    evaluated.
+
+    :param seed: seed of the block (None: the block continues from the current states, which are then restored)
+    """
+    saved = capture_rng_state(None)
+    try:
+        if seed is not None:
+            th.manual_seed(seed)
+            np.random.seed(seed % 2**32)
+            random.seed(seed)
+        yield
+    finally:
+        restore_rng_state(saved, None)
 
 
 def restore_buffer_rng_state(state: dict[str, Any], buffer: Any) -> None:

@@ -5,42 +5,20 @@ evaluation env, actions sampled with noise (no deterministic mode), chunks execu
 ``predict(obs, state, episode_start)``, and per episode the success flag of the **last** step's ``info``
 (``info["success"]``, else ``info["is_success"]``), averaged over the episodes.
 
-An evaluation never changes the course of training: it runs inside :func:`isolated_rng`, which seeds the
-generators for the evaluation and restores their previous states afterwards. Episode ``i`` resets its env with
+An evaluation never changes the course of training: it runs inside
+:func:`sb3_cfp.common.checkpoints.isolated_rng`, which seeds the generators for the evaluation and restores their
+previous states afterwards. Episode ``i`` resets its env with
 seed ``seed + i`` at every evaluation point of a run (the same start states at every point).
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-from sb3_cfp.experiments.checkpoints import rng_state, set_rng_state
-
-
-@contextlib.contextmanager
-def isolated_rng(seed: int | None = None) -> Iterator[None]:
-    """Run a block with the torch / numpy / random generators seeded by ``seed``, then restore their states.
-
-    :param seed: seed for the block (None: leave them as they are inside the block)
-    """
-    saved = rng_state()
-    try:
-        if seed is not None:
-            import random
-
-            import torch as th
-
-            th.manual_seed(seed)
-            np.random.seed(seed % 2**32)
-            random.seed(seed)
-        yield
-    finally:
-        set_rng_state(saved)
+from sb3_cfp.common.checkpoints import isolated_rng
 
 
 def episode_success(info: dict[str, Any]) -> bool:

@@ -10,7 +10,7 @@
 Restoring the random state saved at the end of the offline phase (``sb3_cfp.load`` does: torch, numpy and Python
 generators and the replay buffer's sampler) makes a run that reuses a checkpoint identical, bit for bit, to one
 that ran its own offline phase with the same seed: evaluations run inside
-:func:`~sb3_cfp.experiments.evaluation.isolated_rng`, saving and loading are exact, and the offline data are
+:func:`~sb3_cfp.common.checkpoints.isolated_rng`, saving and loading are exact, and the offline data are
 reloaded deterministically (tested in ``tests/test_experiments_resume.py``).
 
 :func:`execute` never raises: a failure is recorded in the job's status file with its traceback and returned.

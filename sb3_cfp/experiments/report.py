@@ -214,7 +214,7 @@ def _seeded(seed: int) -> Iterator[None]:
     rliable's stratified bootstrap draws its resampling indices from ``np.random`` whatever ``random_state`` it is
     given (``StratifiedBootstrap.update_indices``), so the global generator is what makes a CI reproducible.
     """
-    from sb3_cfp.experiments.evaluation import isolated_rng
+    from sb3_cfp.common.checkpoints import isolated_rng
 
     with isolated_rng(seed), warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # arch's notice about the random_state rliable passes it
