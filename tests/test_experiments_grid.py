@@ -207,3 +207,21 @@ def test_preset_cpu_lift_scripted_shares_offline_phases() -> None:
     g = load_grid(PRESETS / "cpu_lift_scripted.yml")
     assert len(g.runs) == 6 and len(g.pretrain_groups()) == 4
     assert all(r.kwargs["dataset"].endswith("lift_scripted.hdf5") for r in g.runs)
+
+
+def test_runs_are_ordered_seed_by_seed() -> None:
+    """A grid stopped part-way has every method at the same number of seeds."""
+    g = load_grid(grid(seeds=[3, 1, 2], algorithm_overrides={"fql_cfp": {"warmup_steps": [0, 10_000]}}))
+    seeds = [r.seed for r in g.runs]
+    assert seeds == [3] * 3 + [1] * 3 + [2] * 3
+    assert [r.algo for r in g.runs[:3]] == ["fql", "fql_cfp", "fql_cfp"]
+
+
+def test_preset_cpu_study_lift() -> None:
+    g = load_grid(PRESETS / "cpu_study_lift.yml")
+    assert {(r.algo, r.seed) for r in g.runs} == {(a, s) for a in ("fql", "fql_cfp") for s in range(5)}
+    for run in g.runs:
+        assert run.kwargs["offline_steps"] == 10_000 and run.n_timesteps == 20_000
+        assert run.kwargs["policy_kwargs"]["net_arch"] == [128, 128] and run.kwargs["alpha"] == 1000
+        assert run.kwargs.get("warmup_steps", 0) == (2000 if run.algo == "fql_cfp" else 0)
+        assert run.evaluation["episodes"] == 50 and run.evaluation["every"] == 10_000

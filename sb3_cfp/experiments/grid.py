@@ -594,6 +594,8 @@ def expand_grid(spec: Mapping[str, Any], base_dir: Path, default_name: str = "gr
                             checkpoint_every=int(checkpoint_every),
                         )
                     )
+    # seed-major order: a grid stopped part-way has every method at the same number of seeds
+    runs.sort(key=lambda run: seeds.index(run.seed))
     ids = [run.run_id for run in runs]
     if len(set(ids)) != len(ids):
         raise GridError("two runs of the grid have the same id (algorithm, env, setting label, seed)")
