@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cfp.common.stats import wilson_interval
+
 ARMS: tuple[str, ...] = ("fql", "fql_cfp")
 """The two algorithms compared: FQL (conventional O2O) and FQL_CFP."""
 
@@ -83,20 +85,6 @@ PRESETS: dict[str, Preset] = {
     ),
 }
 """The job's settings, chosen by measurement (``docs/results.md``)."""
-
-
-def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate (scipy's ``binomtest``).
-
-    :param successes: successful episodes
-    :param trials: episodes
-    """
-    if trials == 0:
-        return 0.0, 1.0
-    from scipy.stats import binomtest
-
-    ci = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:

@@ -418,3 +418,59 @@ def test_critic_mismatch_on_ogbench(ogbench_data_dir) -> None:
     assert np.all(result.pairs["time"] <= 500 - 299)  # the truncation rule, from the spec's time limit
     assert result.all_pairs is not None and result.all_pairs.n_pairs > result.table.n_pairs
     assert "reference" in result.table.estimates
+
+
+# ---------------------------------------------------------------------------- keep or reset the critic
+@pytest.mark.parametrize("key", ["fql", "qcfql"])
+def test_compare_critic_reset(tmp_path, key: str) -> None:
+    from sb3_cfp.diagnostics.reset import compare_critic_reset
+
+    model = ready(tiny_model(key, seed=2))
+    path = tmp_path / f"{key}.zip"
+    model.save(path)
+    data_path = tmp_path / "point.npz"
+    make_dataset(4).save_npz(data_path)
+    result = compare_critic_reset(
+        path, PointEnv(), warmup_steps=5, n_episodes=4, seed=3, min_remaining=0, n_bootstrap=30, dataset=str(data_path)
+    )
+    assert result.settings["reset_class"] == f"{type(model).__name__}_CFP"
+    assert result.kept["offline_updates"] == 6 and result.kept["warmup_updates"] == 0
+    assert result.reset["offline_updates"] == 6 and result.reset["warmup_updates"] == 5
+    kept, reset = result.mismatch["kept"], result.mismatch["reset"]
+    assert reset.settings["algorithm"] == f"{type(model).__name__}_CFP" and result.reset["episodes"] == 4
+    # the kept row is the saved critic, measured as critic_mismatch measures it
+    direct = critic_mismatch(ALGORITHMS[key].load(path), PointEnv(), n_episodes=4, seed=3, min_remaining=0)
+    np.testing.assert_allclose(kept.pairs["critic"], direct.pairs["critic"], rtol=1e-6)
+    assert result.kept["q_mean_visited"] == pytest.approx(float(direct.pairs["critic"].mean()), rel=1e-6)
+    # the reset row has another critic (fresh, warmed up) on the same start states
+    assert not np.allclose(result.reset["q_mean_visited"], result.kept["q_mean_visited"])
+    for row in (result.kept, result.reset):
+        rate = row["success_rate"]
+        assert rate is not None and row["success_ci95"][0] <= rate <= row["success_ci95"][1]
+    text = result.summary()
+    assert "kept" in text and "reset" in text and "from_pretrained" in text
+    saved = json.loads(result.save_json(tmp_path / "r.json").read_text())
+    assert saved["warmup_wall_s"] >= 0.0 and saved["settings"]["warmup_steps"] == 5
+
+
+def test_reset_critic_cli(tmp_path, point_env_id, capsys) -> None:
+    model = ready(tiny_model("fql"))
+    path = tmp_path / "fql.zip"
+    model.save(path)
+    data_path = tmp_path / "point.npz"
+    make_dataset(4).save_npz(data_path)
+    out = tmp_path / "reset"
+    common = ["--env", point_env_id, "--episodes", "3", "--min-remaining", "0", "--bootstrap", "20"]
+    args = ["reset-critic", str(path), "--warmup-steps", "4", "--dataset", str(data_path), "--out", str(out)]
+    rc = main([*args, *common])
+    assert rc == 0
+    assert "kept" in capsys.readouterr().out
+    record = json.loads((out / "critic_reset.json").read_text())
+    assert record["settings"]["reset_class"] == "FQL_CFP" and record["settings"]["warmup_steps"] == 4
+    cfp = tiny_model("fql_cfp")
+    cfp.pretrain_bc()
+    cfp.save(tmp_path / "cfp.zip")
+    rc = main(["reset-critic", str(tmp_path / "cfp.zip"), "--warmup-steps", "4", *common])
+    assert rc == 2 and "no critic yet" in capsys.readouterr().err
+    assert main(["reset-critic", str(tmp_path / "nope.zip"), "--warmup-steps", "4", *common]) == 2
+    assert "does not exist" in capsys.readouterr().err

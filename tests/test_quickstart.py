@@ -8,21 +8,7 @@ import json
 import torch as th
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, main, wilson_interval
-
-
-def test_wilson_interval() -> None:
-    low, high = wilson_interval(0, 20)
-    assert low == 0.0 and 0.15 < high < 0.17
-    low, high = wilson_interval(10, 20)
-    assert low < 0.5 < high and abs((low + high) / 2 - 0.5) < 1e-9
-    assert wilson_interval(34, 50) == pytest_approx((0.542, 0.792))
-
-
-def pytest_approx(values: tuple[float, float]) -> object:
-    import pytest
-
-    return pytest.approx(values, abs=2e-3)
+from sb3_cfp.quickstart import build_model, main
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:

@@ -1,7 +1,9 @@
 """Command line: ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID --episodes N``.
 
 Prints the metric table and the verdict, and writes ``critic_mismatch.json`` and ``critic_mismatch.png`` into
-``--out``. Exit status 0 on success, 2 on bad input (with the reason on stderr).
+``--out``. ``reset-critic MODEL.zip --env ID --warmup-steps N`` measures the model with its critic kept and after
+the CFP route from the same file (a fresh critic and the warm-up), and writes ``critic_reset.json``. Exit status 0
+on success, 2 on bad input (with the reason on stderr).
 """
 
 from __future__ import annotations
@@ -59,6 +61,23 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--dataset", default=None, help="offline dataset id/path for --reference-steps")
     cm.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
     cm.add_argument("--device", default="auto", help="torch device (default auto)")
+    rc = sub.add_parser(
+        "reset-critic",
+        help="measure a saved model with its critic kept and after a fresh critic + warm-up (the CFP route)",
+        description="Where O2O and CFP fine-tuning would start from one saved model (docs/diagnostics.md).",
+    )
+    rc.add_argument("model", type=Path, help="saved model with a trained critic (.zip), e.g. an O2O model")
+    rc.add_argument("--env", required=True, help="gymnasium env id the model acts in")
+    rc.add_argument("--warmup-steps", type=int, required=True, help="warm-up updates of the fresh critic")
+    rc.add_argument("--no-warmup-q-loss", action="store_true", help="warm up without the actor's Q-loss")
+    rc.add_argument("--episodes", type=int, default=20, help="episodes per route (default 20)")
+    rc.add_argument("--seed", type=int, default=0, help="seed of env, policy noise, bootstrap (default 0)")
+    rc.add_argument("--dataset", default=None, help="offline dataset id/path (default: the one the model names)")
+    rc.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
+    rc.add_argument("--tail-tol", type=float, default=0.05, help="truncation rule: gamma^remaining <= this")
+    rc.add_argument("--min-remaining", type=int, default=None, help="truncation rule in steps (overrides)")
+    rc.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
+    rc.add_argument("--device", default="auto", help="torch device (default auto)")
     tv = sub.add_parser(
         "toy-validation",
         help="validate the diagnostic on the toy MDP against the exact errors",
@@ -96,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     if args.command == "toy-validation":
         return _toy_validation(args)
+    if args.command == "reset-critic":
+        return _reset_critic(args)
     try:
         kwargs: dict[str, Any] = {"device": args.device}
         if args.dataset is not None:
@@ -118,6 +139,34 @@ def main(argv: list[str] | None = None) -> int:
     json_path = result.save_json(args.out / "critic_mismatch.json")
     png_path = result.plot(args.out / "critic_mismatch.png")
     print(f"\nwrote {json_path} and {png_path}")
+    return 0
+
+
+def _reset_critic(args: argparse.Namespace) -> int:
+    """The ``reset-critic`` command: prints the kept-vs-reset table, writes ``critic_reset.json``."""
+    from sb3_cfp.diagnostics.reset import compare_critic_reset
+
+    try:
+        kwargs: dict[str, Any] = {} if args.dataset is None else {"dataset": args.dataset}
+        comparison = compare_critic_reset(
+            args.model,
+            args.env,
+            warmup_steps=args.warmup_steps,
+            n_episodes=args.episodes,
+            seed=args.seed,
+            warmup_q_loss=not args.no_warmup_q_loss,
+            tail_tol=args.tail_tol,
+            min_remaining=args.min_remaining,
+            n_bootstrap=args.bootstrap,
+            device=args.device,
+            **kwargs,
+        )
+    except (ValueError, TypeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(comparison.summary())
+    path = comparison.save_json(args.out / "critic_reset.json")
+    print(f"\nwrote {path}")
     return 0
 
 

@@ -585,6 +585,8 @@ class Episode:
     :param rewards: (T,) rewards
     :param terminated: ended in a terminal state
     :param truncated: cut by a time limit
+    :param success: the success flag of the last step's ``info`` (``is_success`` or ``success``); None when the
+        env reports none
     """
 
     observations: np.ndarray
@@ -592,6 +594,7 @@ class Episode:
     rewards: np.ndarray
     terminated: bool
     truncated: bool
+    success: bool | None = None
 
     @property
     def info(self) -> EpisodeInfo:

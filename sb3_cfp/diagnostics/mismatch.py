@@ -183,6 +183,7 @@ def rollout(model: Any, env: VecEnv, n_episodes: int, seed: int | None = None) -
                         rewards=np.asarray(buf["rew"], dtype=np.float64),
                         terminated=not truncated,
                         truncated=truncated,
+                        success=success_flag(infos[i]),
                     )
                 )
                 done_counts[i] += 1
@@ -190,6 +191,28 @@ def rollout(model: Any, env: VecEnv, n_episodes: int, seed: int | None = None) -
         episode_start = np.asarray(dones, dtype=bool)
         obs = new_obs
     return episodes
+
+
+def success_flag(info: dict[str, Any]) -> bool | None:
+    """The success flag of an episode's last ``info`` (``is_success``, else ``success``), None if it has neither.
+
+    :param info: the last step's info
+    """
+    for key in ("is_success", "success"):
+        if key in info:
+            return bool(info[key])
+    return None
+
+
+def success_rate(episodes: list[Episode]) -> float | None:
+    """Fraction of successful episodes; None when the env reports no success flag.
+
+    :param episodes: the episodes
+    """
+    flags = [e.success for e in episodes]
+    if not flags or any(flag is None for flag in flags):
+        return None
+    return float(np.mean(flags))
 
 
 @th.no_grad()
@@ -316,12 +339,15 @@ class CriticMismatchResult:
     def summary(self) -> str:
         """A text table of the metrics with their CIs, and the verdict."""
         s = self.settings
+        rate = self.episodes.get("success_rate")
+        success = "" if rate is None else f", success {100 * rate:.0f}%"
         lines = [
             f"critic mismatch of {s['algorithm']} (phase {s['phase']}, {s['paradigm']}) on {s['env']}: "
             f"{self.table.n_episodes} episodes, {self.table.n_pairs} pairs "
             f"(h={s['horizon']}, gamma={s['gamma']}, q_agg={s['q_agg']}, min_remaining={s['min_remaining']})",
             f"returns: std {self.table.return_std:.4g}; episodes: mean length {self.episodes['mean_length']:.1f}, "
-            f"mean return {self.episodes['mean_return']:.4g}, terminated {100 * self.episodes['terminated']:.0f}%",
+            f"mean return {self.episodes['mean_return']:.4g}, terminated {100 * self.episodes['terminated']:.0f}%"
+            f"{success}",
             f"{int(100 * s['confidence'])}% CIs from {s['n_bootstrap']} episode resamples",
             "",
             f"{'critic':<16}{'bias (Q - G)':>30}{'RMSE to G':>30}{'Spearman':>30}",
@@ -483,6 +509,7 @@ def critic_mismatch(
             "mean_return": float(np.mean([e.rewards.sum() for e in episodes])),
             "terminated": float(np.mean([e.terminated for e in episodes])),
             "truncated": float(np.mean([e.truncated for e in episodes])),
+            "success_rate": success_rate(episodes),
             "lengths": lengths.tolist(),
         },
         bias_over_time=bias_by_time(table_values[CRITIC], pairs.returns, pairs.time),
