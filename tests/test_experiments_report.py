@@ -81,6 +81,20 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
             assert curve["mean"] == pytest.approx(points.mean(axis=0).tolist())
             if algo == "fql_cfp":  # the curve starts after the warm-up, not after the offline phase
                 assert points[:, 0].tolist() == [r["evaluations"][1]["success_rate"] for r in runs]
+            start = points[:, 0]
+            assert entry["start"]["mean"] == pytest.approx(start.mean())
+            assert entry["gain"]["mean"] == pytest.approx(np.mean(np.subtract(online, offline)))
+            assert entry["gain_start"]["mean"] == pytest.approx(np.mean(np.subtract(online, start)))
+            gains = np.subtract(online, offline)  # paired: each seed's own difference, CI [min, max] with 2 seeds
+            assert entry["gain"]["ci"] == pytest.approx([gains.min(), gains.max()])
+        cfp = [r["evaluations"][-1]["success_rate"] for r in _runs(truth, "fql_cfp", task)]
+        o2o = [r["evaluations"][-1]["success_rate"] for r in _runs(truth, "fql", task)]
+        difference = report["differences"][task]["fql_cfp"]
+        assert difference["vs"] == "fql"
+        assert difference["online"]["mean"] == pytest.approx(np.mean(cfp) - np.mean(o2o))
+        every = [a - b for a in (cfp[0], cfp[1], np.mean(cfp)) for b in (o2o[0], o2o[1], np.mean(o2o))]
+        low, high = difference["online"]["ci"]
+        assert min(every) - 1e-9 <= low <= high <= max(every) + 1e-9
     for algo in ("fql", "fql_cfp"):
         scores = np.array([[r["evaluations"][-1]["success_rate"] for r in _runs(truth, algo, t)] for t in TASKS]).T
         agg = report["aggregates"][algo]["online"]
@@ -102,6 +116,13 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
     entry = report["per_task"][TASKS[0]]["fql_cfp"]
     cell = f"{100 * entry['offline']['mean']:.1f} [{100 * entry['offline']['ci'][0]:.1f}, "
     assert cell in text and "FQL-CFP" in text and "FQL-O2O" in text
+    phase_rows = [line for line in text.splitlines() if line.startswith(f"| {TASKS[0]} | FQL-")]
+    assert len(phase_rows) == 2
+    o2o_row, cfp_row = (row.strip("| ").split(" | ") for row in phase_rows)
+    assert o2o_row[1] == "FQL-O2O" and o2o_row[4] == "–" and o2o_row[7] == "–"
+    gain = entry["gain"]
+    assert cfp_row[6].startswith(f"{100 * gain['mean']:+.1f} [{100 * gain['ci'][0]:+.1f}, ")
+    assert cfp_row[4].startswith(f"{100 * entry['start']['mean']:.1f} [")
     assert "\\rightarrow" in (tmp_path / "rep" / "per_task.tex").read_text()
     for name in ("curves_per_task.png", "curves_aggregate.png", "performance_profile.png"):
         assert (tmp_path / "rep" / name).stat().st_size > 1000

@@ -39,6 +39,10 @@ DEFAULT_REPS = 2000
 """Bootstrap replications (rliable's default is 50000; 2000 keeps a 28-task report to seconds)."""
 
 DEFAULT_SEED = 0
+SEED_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return", "gain", "gain_start")
+"""Per-seed numbers whose mean and CI the report gives per task and method: the success after the offline phase,
+at online step 0, after fine-tuning, the returns, and the paired gains ``online - offline`` and ``online - start``
+(each seed's own difference, so the CI of the gain is that of a paired comparison)."""
 PROFILE_TAUS = np.linspace(0.0, 1.0, 51)
 
 
@@ -51,6 +55,7 @@ class RunRecord:
     :param seed: seed
     :param setting_label: ``default`` or the swept values
     :param offline: success rate at the end of the offline phase
+    :param start: success rate at online step 0 (after the warm-up for CFP; the offline score for O2O)
     :param online: success rate of the last evaluation
     :param offline_return: mean episode return at the end of the offline phase
     :param online_return: mean episode return of the last evaluation
@@ -64,6 +69,7 @@ class RunRecord:
     seed: int
     setting_label: str
     offline: float
+    start: float
     online: float
     offline_return: float
     online_return: float
@@ -119,16 +125,18 @@ def read_run(path: str | Path) -> RunRecord:
     offline = [e for e in evaluations if e["phase"] == "offline"]
     if not offline:
         raise ValueError(f"{path}: no evaluation at the end of the offline phase")
+    curve = curve_points(evaluations)
     return RunRecord(
         algo=data["algo"],
         env_id=data["env_id"],
         seed=int(data["seed"]),
         setting_label=data["setting_label"],
         offline=float(offline[-1]["success_rate"]),
+        start=float(curve[0][1]),
         online=float(evaluations[-1]["success_rate"]),
         offline_return=float(offline[-1]["return_mean"]),
         online_return=float(evaluations[-1]["return_mean"]),
-        curve=curve_points(evaluations),
+        curve=curve,
         compute=data.get("compute", {}),
         pretrain_key=data.get("pretrain_key", ""),
     )
@@ -241,6 +249,36 @@ def interval(
     return np.asarray(point["m"], dtype=float), np.asarray(ci["m"], dtype=float)
 
 
+def difference_interval(a: np.ndarray, b: np.ndarray, reps: int, seed: int) -> tuple[float, list[float]]:
+    """Difference of means ``mean(a) - mean(b)`` of two independent groups of seeds, with a percentile 95% CI from
+    resampling each group's seeds with replacement (the runs of two methods share no offline phase, so they are not
+    paired).
+
+    :param a: (n_a,) scores of one method
+    :param b: (n_b,) scores of the other
+    :param reps: bootstrap replications
+    :param seed: generator seed
+    """
+    rng = _random_state(seed)
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    boot_a = a[rng.randint(0, len(a), size=(reps, len(a)))].mean(axis=1)
+    boot_b = b[rng.randint(0, len(b), size=(reps, len(b)))].mean(axis=1)
+    low, high = np.percentile(boot_a - boot_b, [2.5, 97.5])
+    return float(a.mean() - b.mean()), [float(low), float(high)]
+
+
+def _differences(results: Results, methods: Sequence[str], reps: int, seed: int) -> dict[str, Any]:
+    """Per task and CFP method: final success minus that of its O2O sibling at the same online steps."""
+    out: dict[str, Any] = {}
+    for task in results.tasks():
+        for cfp, o2o in cfp_pairs(methods):
+            a, b = results.select(cfp, task), results.select(o2o, task)
+            if a and b:
+                point, ci = difference_interval([r.online for r in a], [r.online for r in b], reps, seed)
+                out.setdefault(task, {})[cfp] = {"vs": o2o, "online": {"mean": point, "ci": ci}}
+    return out
+
+
 def _aggregate_func(x: np.ndarray) -> np.ndarray:
     from rliable import metrics
 
@@ -316,7 +354,8 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
                         [
                             np.asarray(
                                 [
-                                    [r.offline, r.online, r.offline_return, r.online_return]
+                                    [getattr(r, name) for name in SEED_FIELDS[:5]]
+                                    + [r.online - r.offline, r.online - r.start]
                                     for r in results.select(method, task)
                                 ]
                             ),
@@ -335,14 +374,15 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
                     "seeds": list(seeds),
                     **{
                         name: {"mean": float(point[i, j]), "ci": [float(low[i, j]), float(high[i, j])]}
-                        for j, name in enumerate(("offline", "online", "offline_return", "online_return"))
+                        for j, name in enumerate(SEED_FIELDS)
                     },
                 }
+                n = len(SEED_FIELDS)
                 curves[task][method] = {
                     "steps": list(steps),
-                    "mean": point[i, 4:].tolist(),
-                    "ci_low": low[i, 4:].tolist(),
-                    "ci_high": high[i, 4:].tolist(),
+                    "mean": point[i, n:].tolist(),
+                    "ci_low": low[i, n:].tolist(),
+                    "ci_high": high[i, n:].tolist(),
                 }
     kept, dropped = complete_tasks(results, methods)
     aggregates: dict[str, Any] = {}
@@ -387,6 +427,7 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
         "aggregate_curves": aggregate_curves,
         "performance_profiles": profiles,
         "probability_of_improvement": improvement,
+        "differences": _differences(results, methods, reps, seed),
         "compute": _compute(results, methods),
         "missing_runs": results.missing,
     }
@@ -538,6 +579,57 @@ def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
             "\\end{tabular}",
         ]
         return "\n".join(lines) + "\n"
+    return _markdown(header, rows)
+
+
+def phase_table(report: dict[str, Any]) -> str:
+    """Per task and method: success (%) after the offline phase, after the warm-up (CFP), after fine-tuning, the
+    paired gain of fine-tuning, and the difference to the O2O sibling; means over seeds with 95% CIs (markdown).
+
+    A gain or difference is marked ``*`` when its CI excludes zero.
+
+    :param report: the result of :func:`analyse`
+    """
+
+    def fmt(entry: dict[str, Any], signed: bool = False) -> str:
+        mean, (low, high) = entry["mean"], entry["ci"]
+        text = (
+            f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+            if signed
+            else (f"{_pct(mean)} [{_pct(low)}, {_pct(high)}]")
+        )
+        return text + (" *" if signed and (low > 0 or high < 0) else "")
+
+    header = [
+        "Task",
+        "Method",
+        "seeds",
+        "after offline",
+        "after warm-up",
+        "after fine-tuning",
+        "gain (fine-tuning − offline)",
+        "final − O2O sibling",
+    ]
+    rows = []
+    for task in report["tasks"]:
+        for method in report["methods"]:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                continue
+            cfp = registry.entry(method.partition(" ")[0]).paradigm == "cfp"
+            difference = report.get("differences", {}).get(task, {}).get(method)
+            rows.append(
+                [
+                    task,
+                    _method_header(method),
+                    str(len(entry["seeds"])),
+                    fmt(entry["offline"]),
+                    fmt(entry["start"]) if cfp else "–",
+                    fmt(entry["online"]),
+                    fmt(entry["gain"], signed=True),
+                    fmt(difference["online"], signed=True) if difference else "–",
+                ]
+            )
     return _markdown(header, rows)
 
 
@@ -857,6 +949,13 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         "▲ / ▼: the CFP variant's final-success CI lies entirely above / below that of its O2O sibling.",
         "",
         per_task_table(report),
+        "## Every phase, the gain of fine-tuning and CFP against O2O, per task",
+        "",
+        "Success in %, mean over seeds [95% bootstrap CI]. The gain is each seed's own difference (paired); "
+        '"final − O2O sibling" compares the final success of independent runs at the same online steps. `*`: the '
+        "CI excludes 0.",
+        "",
+        phase_table(report),
         "Mean episode return, after offline pretraining → after online fine-tuning:",
         "",
         return_table(report),
