@@ -134,3 +134,19 @@ def test_a_failing_run_is_recorded_and_does_not_stop_the_grid(ogbench_data_dir: 
     assert sorted(p["status"] for p in pretrained) == ["done", "failed"]
     assert any("num_samples" in p["attempts"][-1].get("traceback", "") for p in pretrained)
     check_record(tmp_path / "res" / "runs" / "fql" / TASK / "default" / "seed0", "o2o")
+
+
+def test_a_zero_update_warmup_reuses_the_offline_evaluation(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    """Unless the policy acts with its critic (QC): the reset critic then changes the behaviour."""
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp", "qc_cfp"], seeds=[0])
+    spec["algorithm_overrides"] = {"fql_cfp": {"warmup_steps": 0}, "qc_cfp": {"warmup_steps": 0, "num_samples": 4}}
+    grid_file = write_grid(tmp_path / "g.yml", spec)
+    assert main(["run", str(grid_file), "--out", str(tmp_path / "res"), "--backend", "serial", "--quiet"]) == 0
+    for algo, reused in (("fql_cfp", True), ("qc_cfp", False)):
+        record = read_json(tmp_path / "res" / "runs" / algo / TASK / "default" / "seed0" / "evaluations.json")
+        offline, warmup = record["evaluations"][:2]
+        assert warmup["phase"] == "warmup" and warmup["warmup_updates"] == 0
+        assert ("reused_from" in warmup) is reused
+        if reused:
+            assert warmup["successes"] == offline["successes"] and warmup["eval_wall_s"] == 0.0
+        assert record["compute"]["evaluation"]["count"] == len(record["evaluations"]) - reused

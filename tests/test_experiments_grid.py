@@ -225,3 +225,15 @@ def test_preset_cpu_study_lift() -> None:
         assert run.kwargs["policy_kwargs"]["net_arch"] == [128, 128] and run.kwargs["alpha"] == 1000
         assert run.kwargs.get("warmup_steps", 0) == (2000 if run.algo == "fql_cfp" else 0)
         assert run.evaluation["episodes"] == 50 and run.evaluation["every"] == 10_000
+
+
+def test_preset_cpu_study_lift_control_spends_the_study_updates_offline() -> None:
+    study = {r.run_id: r for r in load_grid(PRESETS / "cpu_study_lift.yml").runs}
+    control = load_grid(PRESETS / "cpu_study_lift_control.yml")
+    assert {r.run_id for r in control.runs} == set(study)
+    for run in control.runs:
+        twin = study[run.run_id]
+        updates = twin.kwargs["offline_steps"] + twin.kwargs.get("warmup_steps", 0) + twin.n_timesteps
+        assert run.kwargs["offline_steps"] == updates and run.kwargs.get("warmup_steps", 0) == 0
+        same = {k: v for k, v in run.kwargs.items() if k not in ("offline_steps", "warmup_steps", "buffer_size")}
+        assert same == {k: v for k, v in twin.kwargs.items() if k in same}

@@ -83,6 +83,9 @@ class FlowPolicy(BasePolicy):
     has_one_step: ClassVar[bool] = False
     """Whether the policy owns a one-step policy ``mu_omega`` (FQL, QCFQL) besides the BC flow."""
 
+    acts_with_critic: ClassVar[bool] = False
+    """Whether acting reads the critic (QC's best-of-N selection): then a critic reset changes the behaviour."""
+
     def __init__(
         self,
         observation_space: spaces.Space,

@@ -312,6 +312,18 @@ class _Run:
         self.records["evaluations"].append(entry)
         self._write_records()
 
+    def reuse_evaluation(self, source: str, phase: str) -> None:
+        """Record the evaluation of ``source`` again as that of ``phase``, marked ``reused_from``: used after a
+        zero-update warm-up of a policy that acts without its critic (all but QC), which leaves the behaviour, and
+        with the same seeds its evaluation, unchanged.
+
+        :param source: the phase whose last evaluation is copied
+        :param phase: the phase it stands for
+        """
+        previous = [e for e in self.records["evaluations"] if e["phase"] == source][-1]
+        self.records["evaluations"].append({**previous, "phase": phase, "eval_wall_s": 0.0, "reused_from": source})
+        self._write_records()
+
     def has_evaluation(self, phase: str) -> bool:
         """Whether the records hold an evaluation of ``phase``.
 
@@ -411,7 +423,10 @@ class _Run:
         if model.paradigm == "cfp":
             self._warmup()
             if not self.has_evaluation("warmup"):
-                self.evaluate("warmup")
+                if model.warmup_updates == 0 and not model.policy.acts_with_critic:
+                    self.reuse_evaluation("offline", "warmup")
+                else:
+                    self.evaluate("warmup")
         remaining = config.n_timesteps - done_steps
         self._online_mark, self._eval_wall = time.perf_counter(), 0.0
         if remaining > 0:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import torch as th
 
@@ -25,6 +25,8 @@ class QCPolicy(FlowPolicy):
     :param best_of_n_rows: candidate rows (states * N) per block of the selection; None: all in one block
     :param kwargs: see :class:`~sb3_cfp.common.policies.FlowPolicy`
     """
+
+    acts_with_critic: ClassVar[bool] = True
 
     def __init__(self, *args: Any, num_samples: int = 32, best_of_n_rows: int | None = None, **kwargs: Any) -> None:
         self.num_samples = check_count("num_samples", num_samples, 1)
