@@ -15,6 +15,6 @@ if [ ! -f "$stamp" ] || [ setup.cfg -nt "$stamp" ] || [ constraints.txt -nt "$st
   python -m pip install --quiet --upgrade pip
   # torch first, at the pinned CPU build; any other torch spec would pull several GB of CUDA wheels.
   python -m pip install --quiet torch==2.13.0
-  python -m pip install --quiet -c constraints.txt -e ".[ogbench,robomimic,minari,zoo,experiments,dev]"
+  python -m pip install --quiet -c constraints.txt -e ".[ogbench,robomimic,minari,zoo,experiments,docs,dev]"
   touch "$stamp"
 fi

@@ -1,13 +1,13 @@
 """The phases of a run and the losses each one trains: the paradigm is a property of this schedule.
 
 ==========  ============================================  ==============================================
-phase       conventional O2O (``paradigm = "o2o"``)         Critic-Free Pretraining (``paradigm = "cfp"``)
+phase       conventional O2O (``paradigm = "o2o"``)       Critic-Free Pretraining (``paradigm = "cfp"``)
 ==========  ============================================  ==============================================
-offline     actor + critic on D (``pretrain()``)            the actor's offline loss only, no critic
-                                                           (``pretrain_bc()``)
+offline     actor + critic on D (``pretrain()``)          the actor's offline loss only, no critic
+                                                          (``pretrain_bc()``)
 warm-up     --                                            fresh critic; actor + critic on D only
-                                                           (``reset_critic_and_warmup()``)
-online      actor + critic on B = D + online data          same
+                                                          (``reset_critic_and_warmup()``)
+online      actor + critic on B = D + online data         same
 ==========  ============================================  ==============================================
 
 (the two algorithm boxes of the paper's section "Efficient online fine-tuning via CFP": Traditional O2O and CFP).

@@ -1,12 +1,12 @@
 """The data sources, one package each, with the same module names: ``facts``, ``env``, ``load`` (and ``generate``).
 
-==========  =====================================================  ==========================================
-source      names it serves (:func:`sb3_cfp.datasets.load_dataset`)  generator
-==========  =====================================================  ==========================================
-ogbench     ``<domain>-play-singletask-task<N>-v0``                  ``python -m sb3_cfp.sources.ogbench``
-robomimic   ``<task>-<type>-low_dim``, ``*.hdf5``                    ``python -m sb3_cfp.sources.robomimic``
-minari      ``minari:<dataset_id>``                                  (Minari's own tools)
-==========  =====================================================  ==========================================
+==========  =========================================================  ==========================================
+source      names it serves (:func:`sb3_cfp.datasets.load_dataset`)    generator
+==========  =========================================================  ==========================================
+ogbench     ``<domain>-play-singletask-task<N>-v0``                    ``python -m sb3_cfp.sources.ogbench``
+robomimic   ``<task>-<type>-low_dim``, ``*.hdf5``                      ``python -m sb3_cfp.sources.robomimic``
+minari      ``minari:<dataset_id>``                                    (Minari's own tools)
+==========  =========================================================  ==========================================
 
 Importing this package (``import sb3_cfp`` does) registers each source's loader with :mod:`sb3_cfp.datasets` and
 its env ids with gymnasium. It is cheap: the facts modules import no simulator, and loaders and env factories are
