@@ -7,6 +7,7 @@ import logging
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from sb3_cfp.version import __version__  # noqa: E402
+
+# sphinx-autodoc-typehints 3.6 calls a parser method that Sphinx 9 deprecates, once per docstring: Python warnings
+# (not Sphinx's), which would drown the build log.
+warnings.filterwarnings("ignore", message=r".*_RstSnippetParser\.set_application", category=DeprecationWarning)
 
 project = "sb3-cfp"
 author = "sb3-cfp contributors"
