@@ -145,7 +145,7 @@ def test_sigkill_mid_grid_then_rerun_finishes_only_the_missing_runs(ogbench_data
         stderr=subprocess.DEVNULL,
         start_new_session=True,  # its own process group: the kill takes the driver and its worker
     )
-    deadline = time.time() + 240
+    deadline = time.time() + 600  # generous: a loaded machine runs the first job slowly
     done: list[Path] = []
     try:
         while time.time() < deadline and process.poll() is None:

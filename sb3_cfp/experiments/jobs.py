@@ -134,28 +134,47 @@ def _save_model(model: Any, path: Path) -> None:
     model.save(path)  # atomic (a temporary file renamed into place)
 
 
-def run_offline_phase(model: Any, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
-    """Run what remains of the offline phase, with a checkpoint every ``every`` updates; add its wall time and
-    update count to ``records["compute"]["offline"]``.
+def run_phase_in_slices(model: Any, phase: str, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
+    """Run what remains of ``phase`` ('offline' or 'warmup') in slices of ``every`` updates, with a checkpoint
+    after each slice that leaves the phase unfinished; add the wall time and update count to
+    ``records["compute"][phase]``.
 
-    :param model: the model (in its offline phase, or past it: then nothing runs)
+    :param model: the model (in ``phase``, or past it: then nothing runs)
+    :param phase: 'offline' (:meth:`pretrain`) or 'warmup' (:meth:`reset_critic_and_warmup`)
     :param checkpoint_dir: where the checkpoints go
     :param every: updates between checkpoints
     :param records: the job's records (stored in each checkpoint)
     """
     from sb3_cfp.experiments.checkpoints import save_checkpoint
 
-    compute = records["compute"].setdefault("offline", {"wall_s": 0.0, "updates": 0})
-    if model.phase == "offline":
-        model.ensure_offline_data()  # loading the dataset is not offline compute
-    while model.phase == "offline":
+    if phase == "offline":
+        step, counter = model.pretrain, "offline_updates"
+    elif phase == "warmup":
+        step, counter = model.reset_critic_and_warmup, "warmup_updates"
+    else:
+        raise ValueError(f"phase must be 'offline' or 'warmup', not {phase!r}")
+    compute = records["compute"].setdefault(phase, {"wall_s": 0.0, "updates": 0})
+    if model.phase == phase:
+        model.ensure_offline_data()  # loading the dataset is not compute of the phase
+    while model.phase == phase:
         start = time.perf_counter()
-        model.pretrain(steps=every - model.offline_updates % every)
+        step(steps=every - getattr(model, counter) % every)
         compute["wall_s"] += time.perf_counter() - start
-        compute["updates"] = int(model.offline_updates)
-        if model.phase == "offline":
+        compute["updates"] = int(getattr(model, counter))
+        if model.phase == phase:
             save_checkpoint(model, checkpoint_dir, extra=records)
-    compute["updates"] = int(model.offline_updates)
+    compute["updates"] = int(getattr(model, counter))
+
+
+def run_offline_phase(model: Any, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
+    """:func:`run_phase_in_slices` for the offline phase.
+
+    :param model: the model (in its offline phase, or past it: then nothing runs)
+    :param checkpoint_dir: where the checkpoints go
+    :param every: updates between checkpoints
+    :param records: the job's records (stored in each checkpoint)
+    """
+    run_phase_in_slices(model, "offline", checkpoint_dir, every, records)
 
 
 # ---------------------------------------------------------------------------------------------------- pretrain
@@ -390,18 +409,7 @@ class _Run:
 
     def _warmup(self) -> None:
         """The CFP warm-up in slices of ``checkpoint_every`` updates, with a checkpoint after each slice."""
-        from sb3_cfp.experiments.checkpoints import save_checkpoint
-
-        model, every = self.model, self.config.checkpoint_every
-        compute = self.records["compute"].setdefault("warmup", {"wall_s": 0.0, "updates": 0})
-        model.ensure_offline_data()
-        while model.phase == "warmup":
-            start = time.perf_counter()
-            model.reset_critic_and_warmup(steps=every - model.warmup_updates % every)
-            compute["wall_s"] += time.perf_counter() - start
-            compute["updates"] = int(model.warmup_updates)
-            if model.phase == "warmup":
-                save_checkpoint(model, self.checkpoint_dir, extra=self.records)
+        run_phase_in_slices(self.model, "warmup", self.checkpoint_dir, self.config.checkpoint_every, self.records)
 
     def run(self, status: Any) -> None:
         """Everything after the offline phase (and the offline phase itself without reuse).
