@@ -11,6 +11,8 @@ Usage (paper sizes, real data)::
 
     taskset -c 1 python benchmarks/precision_curves.py --algo fql --env scene-play-singletask-task1-v0 \\
         --dataset-dir data/ogbench --steps 5000 --setups fp32 bf16-compile --out benchmarks/measurements/precision
+
+or ``--env lift-mh-low_dim --dataset data/robomimic_scripted/lift_scripted_50_seed0.hdf5`` for scripted Lift demos.
 """
 
 from __future__ import annotations
@@ -40,7 +42,6 @@ def run(setup: str, args: argparse.Namespace) -> dict[str, list[float]]:
     np.random.seed(0)
     cls = registry.algorithm_class(args.algo)
     kwargs: dict[str, Any] = dict(
-        dataset_kwargs={"dataset_dir": args.dataset_dir},
         offline_steps=args.steps,
         batch_size=args.batch,
         policy_kwargs=dict(net_arch=[args.width] * args.depth, n_critics=2),
@@ -48,6 +49,10 @@ def run(setup: str, args: argparse.Namespace) -> dict[str, list[float]]:
         seed=0,
         **SETUPS[setup],
     )
+    if args.dataset is not None:
+        kwargs["dataset"] = args.dataset
+    else:
+        kwargs["dataset_kwargs"] = {"dataset_dir": args.dataset_dir}
     model = cls("MlpPolicy", args.env, **kwargs)
     model.ensure_offline_data()
     paradigm_losses = (True, True) if model.paradigm == "o2o" else (False, False)
@@ -73,7 +78,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", default="fql", choices=registry.KEYS)
     parser.add_argument("--env", default="scene-play-singletask-task1-v0")
-    parser.add_argument("--dataset-dir", required=True)
+    data = parser.add_mutually_exclusive_group(required=True)
+    data.add_argument("--dataset-dir", help="folder of OGBench files for --env")
+    data.add_argument("--dataset", help="a dataset id or file (e.g. a Robomimic-layout hdf5 for a lift-* env)")
     parser.add_argument("--setups", nargs="+", default=["fp32", "bf16-compile"], choices=list(SETUPS))
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--log-every", type=int, default=250)

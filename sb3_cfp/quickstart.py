@@ -14,10 +14,11 @@
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
    fine-tuning raised the success rate beyond the 95% intervals.
 
-It is a demonstration sized for a 2-core CPU (about 15 minutes), not a reproduction of the paper's numbers (those
-need the 1M + 1M-step runs of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured study behind these
-settings. Each worker uses one thread whatever the machine, so a busy core slows the job down proportionally
-instead of by 10x (two multi-threaded torch processes on two cores slow each other 10-40x).
+It is a demonstration sized for a 2-core CPU (about 25 minutes, most of it robosuite steps, the evaluation
+episodes included), not a reproduction of the paper's numbers (those need the 1M + 1M-step runs of
+``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured study behind these settings. Each worker uses
+one thread whatever the machine, so a busy core slows the job down proportionally instead of by 10x (two
+multi-threaded torch processes on two cores slow each other 10-40x).
 """
 
 from __future__ import annotations
