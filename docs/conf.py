@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import inspect
-import logging
 import os
 import re
 import sys
@@ -116,23 +115,6 @@ def _inherit_param_docs(app: Any, what: str, name: str, obj: Any, options: Any, 
     lines[end:end] = extra
 
 
-class _AbsentResultsFilter(logging.Filter):
-    """Drop the warnings about the results page (and only those) while ``results.md`` does not exist yet.
-
-    That page is written on its own schedule: the guides link to it, and the landing page's toctree picks it up
-    with the glob ``result[s]``, which matches nothing until then.
-    """
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        message = record.getMessage()
-        return "results.md" not in message and "'result[s]'" not in message
-
-
 def setup(app: Any) -> None:
-    """Connect :func:`_inherit_param_docs`; put :class:`_AbsentResultsFilter` first while ``results.md`` is absent."""
+    """Connect :func:`_inherit_param_docs`."""
     app.connect("autodoc-process-docstring", _inherit_param_docs, priority=400)  # before the type hints are added
-    if (DOCS / "results.md").exists():
-        return
-    for handler in logging.getLogger("sphinx").handlers:
-        if handler.level == logging.WARNING:
-            handler.filters.insert(0, _AbsentResultsFilter())
