@@ -166,17 +166,6 @@ def run_phase_in_slices(model: Any, phase: str, checkpoint_dir: Path, every: int
     compute["updates"] = int(getattr(model, counter))
 
 
-def run_offline_phase(model: Any, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
-    """:func:`run_phase_in_slices` for the offline phase.
-
-    :param model: the model (in its offline phase, or past it: then nothing runs)
-    :param checkpoint_dir: where the checkpoints go
-    :param every: updates between checkpoints
-    :param records: the job's records (stored in each checkpoint)
-    """
-    run_phase_in_slices(model, "offline", checkpoint_dir, every, records)
-
-
 # ---------------------------------------------------------------------------------------------------- pretrain
 def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     """The shared offline phase of a pretraining key (see the module docstring).
@@ -212,7 +201,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         else:
             model = build_model(config, env)
         _attach_csv_logger(model, folder, status.attempt)
-        run_offline_phase(model, checkpoint_dir, config.checkpoint_every, records)
+        run_phase_in_slices(model, "offline", checkpoint_dir, config.checkpoint_every, records)
         _save_model(model, folder / "model.zip")  # with the random state at the end of the offline phase
         write_json(folder / "compute.json", records["compute"])
         status.data["compute"] = records["compute"]
@@ -404,7 +393,7 @@ class _Run:
             self.model = build_model(config, env)
             _attach_csv_logger(self.model, self.folder, status.attempt)
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
-            run_offline_phase(self.model, self.checkpoint_dir, config.checkpoint_every, self.records)
+            run_phase_in_slices(self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records)
             self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
 
     def _warmup(self) -> None:
