@@ -45,6 +45,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_cfp import registry
+from sb3_cfp.common.precision import NATIVE_BF16_FLAGS, bf16_is_emulated, cpu_flags
 from sb3_cfp.datasets import OfflineDataset
 
 MODES: dict[str, dict[str, Any]] = {
@@ -207,6 +208,27 @@ def print_report(results: dict[str, Any], args: argparse.Namespace) -> None:
         )
 
 
+def machine_record(affinity: list[int] | None) -> dict[str, Any]:
+    """What decides the speed of the CPU path: the model, torch's vector capability and the hardware-bf16 flags."""
+    flags = cpu_flags() or set()
+    model = next(
+        (line.split(":", 1)[1].strip() for line in _cpuinfo().splitlines() if line.startswith("model name")), ""
+    )
+    return {
+        "platform": platform.platform(),
+        "cpu_model": model or platform.processor(),
+        "torch_cpu_capability": th.backends.cpu.get_cpu_capability(),
+        "hardware_bf16_flags": sorted(flags & set(NATIVE_BF16_FLAGS)),
+        "bf16_emulated": bf16_is_emulated(),
+        "cpu_affinity": affinity,
+    }
+
+
+def _cpuinfo() -> str:
+    path = Path("/proc/cpuinfo")
+    return path.read_text(errors="replace") if path.is_file() else ""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=list(registry.FAMILIES), choices=registry.FAMILIES)
@@ -231,12 +253,16 @@ def main() -> None:
         th.backends.cudnn.allow_tf32 = True
     dataset = synthetic_dataset(20_000, args.obs_dim, args.action_dim)
     results = {family: benchmark(family, args, dataset) for family in args.algos}
+    machine = machine_record(sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None)
+    print(
+        f"CPU: {machine['cpu_model']}; torch capability {machine['torch_cpu_capability']}; hardware bf16 "
+        f"{machine['hardware_bf16_flags'] or 'none (bf16 is emulated)'}"
+    )
     print_report(results, args)
     if args.out is not None:
-        affinity = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
         record = {
             "command": "python benchmarks/updates_per_second.py " + " ".join(sys.argv[1:]),
-            "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpu_affinity": affinity},
+            "machine": machine,
             "torch": th.__version__,
             "torch_threads": th.get_num_threads(),
             "load_average_at_end": os.getloadavg(),

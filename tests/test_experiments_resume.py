@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -168,3 +169,57 @@ def test_sigkill_mid_grid_then_rerun_finishes_only_the_missing_runs(ogbench_data
     interrupted = [s for s in statuses if s["attempts"][0]["status"] == "interrupted"]
     assert all(s["attempts"][-1]["status"] == "done" for s in interrupted)
     assert json.loads((results / "grid.json").read_text())["name"] == "tiny"
+
+
+def _running_worker_pid(results: Path) -> int | None:
+    for record in list(results.glob("pretrained/*/pretrain.json")) + list(results.glob("runs/**/status.json")):
+        with contextlib.suppress(ValueError, OSError):
+            data = read_json(record)
+            if data.get("status") == "running":
+                return int(data["attempts"][-1]["pid"])
+    return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with contextlib.suppress(OSError):  # a zombie (exited, not yet reaped) counts as gone
+        if Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].startswith("Z"):
+            return False
+    return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
+def test_a_killed_driver_takes_its_workers_with_it(signum: int, ogbench_data_dir: Path, tmp_path: Path) -> None:
+    # a job long enough to be running when the driver is killed; only the driver gets the signal
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=1)
+    spec["overrides"]["offline_steps"] = 10**7
+    grid_file = write_grid(tmp_path / "g.yml", spec)
+    results = tmp_path / "res"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    command = [sys.executable, "-m", "sb3_cfp.experiments", "run", str(grid_file), "--out", str(results)]
+    process = subprocess.Popen(
+        [*command, "--workers", "1"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    worker = None
+    try:
+        deadline = time.time() + 300
+        while worker is None and time.time() < deadline and process.poll() is None:
+            time.sleep(0.2)
+            worker = _running_worker_pid(results)
+        assert worker is not None and worker != process.pid, "no job started in a worker"
+        process.send_signal(signum)
+        process.wait(timeout=60)
+        deadline = time.time() + 30
+        while _alive(worker) and time.time() < deadline:
+            time.sleep(0.2)
+        assert not _alive(worker), "the worker kept running after its driver died"
+    finally:
+        if process.poll() is None:
+            process.kill()
+        if worker is not None and _alive(worker):
+            os.kill(worker, signal.SIGKILL)
+    assert process.returncode == (-signal.SIGKILL if signum == signal.SIGKILL else 128 + signal.SIGTERM)

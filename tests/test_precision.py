@@ -133,3 +133,35 @@ def test_compile_failure_falls_back_loudly(monkeypatch: pytest.MonkeyPatch) -> N
     with pytest.warns(UserWarning, match="torch.compile of the update failed.*simulated compiler failure"):
         model.pretrain()
     assert model.offline_updates == 2 and model.compile_update is False
+
+
+CPUINFO_AVX2 = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse sse2 avx avx2 fma\n"
+CPUINFO_AMX = "processor\t: 0\nflags\t\t: fpu avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n"
+
+
+def test_cpu_flags_and_emulated_bf16_detection() -> None:
+    from sb3_cfp.common.precision import bf16_is_emulated, cpu_flags
+
+    assert cpu_flags(CPUINFO_AVX2) == {"fpu", "sse", "sse2", "avx", "avx2", "fma"}
+    assert cpu_flags("processor: 0\n") is None
+    assert bf16_is_emulated(cpu_flags(CPUINFO_AVX2), "x86_64") is True
+    assert bf16_is_emulated(cpu_flags(CPUINFO_AMX), "x86_64") is False
+    assert bf16_is_emulated({"avx512_bf16"}, "x86_64") is False
+    assert bf16_is_emulated(cpu_flags(CPUINFO_AVX2), "aarch64") is None  # not judged off x86
+
+
+@pytest.mark.parametrize("emulated", [True, False])
+def test_bf16_on_a_cpu_without_hardware_bf16_warns(emulated: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    import warnings
+
+    from sb3_cfp.common import precision
+
+    monkeypatch.setattr(precision, "bf16_is_emulated", lambda: emulated)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        make_model("fql", precision="bf16")
+        make_model("fql")  # fp32 never warns
+    messages = [str(w.message) for w in caught if "AMX-BF16" in str(w.message)]
+    assert len(messages) == (1 if emulated else 0)
+    if emulated:
+        assert "precision='fp32'" in messages[0]

@@ -52,7 +52,7 @@ from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import polyak_update_, td_loss
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
-from sb3_cfp.common.precision import check_precision
+from sb3_cfp.common.precision import check_precision, warn_if_bf16_emulated
 from sb3_cfp.common.validation import (
     check_count,
     check_env_id,
@@ -254,6 +254,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.policy_kwargs.update(
             horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg, precision=check_precision(precision)
         )
+        warn_if_bf16_emulated(precision, self.device)
         owned = sorted({"horizon", "gamma", "offline_ratio"} & set(self.replay_buffer_kwargs))
         if owned:
             raise ValueError(

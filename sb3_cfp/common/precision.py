@@ -12,6 +12,10 @@ form ``x * sigmoid(2u)``, which Inductor vectorises much better than ``tanh`` on
 
 from __future__ import annotations
 
+import platform
+import warnings
+from pathlib import Path
+
 import torch as th
 from torch.nn import functional as F
 
@@ -30,6 +34,65 @@ def check_precision(precision: str) -> str:
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     return precision
+
+
+NATIVE_BF16_FLAGS: tuple[str, ...] = ("amx_bf16", "avx512_bf16")
+"""x86 CPU flags (as ``/proc/cpuinfo`` names them) of hardware bf16 matmuls; without either, bf16 is emulated."""
+
+
+def cpu_flags(cpuinfo: str | None = None) -> set[str] | None:
+    """The CPU's feature flags from ``/proc/cpuinfo`` text, or ``None`` where they cannot be read.
+
+    :param cpuinfo: the text to parse (default: read ``/proc/cpuinfo``, Linux only)
+    """
+    if cpuinfo is None:
+        path = Path("/proc/cpuinfo")
+        if not path.is_file():
+            return None
+        cpuinfo = path.read_text(errors="replace")
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() in ("flags", "Features"):
+            return set(value.split())
+    return None
+
+
+def bf16_is_emulated(flags: set[str] | None = None, machine: str | None = None) -> bool | None:
+    """Whether bf16 matmuls run without hardware support on this x86 CPU.
+
+    ``True`` on an x86 CPU whose flags name neither AMX-BF16 nor AVX512-BF16 (on such a CPU an FQL update at 4x512
+    measured 10-14x slower in bf16 than in fp32, see docs/benchmarks.md); ``False`` where one of them is present;
+    ``None`` where it is not known (not x86, or no flags to read).
+
+    :param flags: the CPU flags (default: :func:`cpu_flags`)
+    :param machine: ``platform.machine()`` (default: this machine's)
+    """
+    machine = (machine or platform.machine()).lower()
+    if machine not in ("x86_64", "amd64", "i386", "i686"):
+        return None
+    flags = cpu_flags() if flags is None else flags
+    if flags is None:
+        return None
+    return not any(flag in flags for flag in NATIVE_BF16_FLAGS)
+
+
+def warn_if_bf16_emulated(precision: str, device: th.device | str) -> bool:
+    """Warn when ``precision='bf16'`` is asked for on a CPU that emulates bf16 (it works, but is far slower).
+
+    :param precision: the model's precision
+    :param device: the model's device
+    :return: whether it warned
+    """
+    if precision != "bf16" or th.device(device).type != "cpu" or not bf16_is_emulated():
+        return False
+    warnings.warn(
+        "precision='bf16' on a CPU without AMX-BF16 or AVX512-BF16 (torch reports "
+        f"{th.backends.cpu.get_cpu_capability()}): bf16 matmuls are emulated here, and an update was measured "
+        "10-14x slower in bf16 than in fp32 on such a CPU. The results are correct but slow; use precision='fp32'.",
+        UserWarning,
+        stacklevel=3,
+    )
+    return True
 
 
 def compute_dtype(precision: str) -> th.dtype:

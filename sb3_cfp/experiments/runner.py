@@ -14,9 +14,13 @@ schedules the dependency itself.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -282,6 +286,61 @@ def run_serial(jobs: Sequence[Job], progress: Progress) -> None:
         progress.finish(results[job.job_id])
 
 
+def bind_to_driver(driver_pid: int, poll_s: float = 1.0) -> None:
+    """Pool initializer: a worker ends when its driver ends, however the driver ends (killed included).
+
+    Otherwise a killed driver leaves its workers running their jobs, and a new driver on the same results
+    directory (the lock died with the old one) would run the same jobs beside them. On Linux the kernel sends the
+    worker SIGTERM when its parent dies (``PR_SET_PDEATHSIG``); elsewhere a daemon thread watches the parent pid.
+
+    :param driver_pid: the pid of the driver process that created the pool
+    :param poll_s: seconds between parent checks of the fallback watcher
+    """
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != driver_pid:  # the driver died before the line above took effect
+        os._exit(1)
+    if not sys.platform.startswith("linux"):
+
+        def watch() -> None:
+            while os.getppid() == driver_pid:
+                time.sleep(poll_s)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=watch, name="driver-watch", daemon=True).start()
+
+
+def _stop_workers(pool: ProcessPoolExecutor, timeout_s: float = 10.0) -> None:
+    """Terminate a pool's running worker processes and wait for them (their jobs resume from checkpoints)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout_s)
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Any:
+    """In the main thread, turn SIGTERM into ``SystemExit(143)`` so that the driver's cleanup runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: float = 5.0) -> None:
     """Run the jobs in a pool of ``workers`` processes, each job once its dependency has finished (runs that can
     start go before pretraining jobs).
@@ -297,7 +356,13 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
     pending = {job.job_id: job for job in jobs}
     results: dict[str, dict[str, Any]] = {}
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+
+    def new_pool() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=bind_to_driver, initargs=(os.getpid(),)
+        )
+
+    pool = new_pool()
     futures: dict[Future, Job] = {}
 
     def submit_ready() -> None:
@@ -309,44 +374,45 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
             futures[pool.submit(execute, job.payload, dependency)] = job
             del pending[job.job_id]
 
-    try:
-        submit_ready()
-        while futures:
-            finished, _ = wait(list(futures), timeout=poll_s, return_when=FIRST_COMPLETED)
-            broken = False
-            for future in finished:
-                job = futures.pop(future)
-                try:
-                    result = future.result()
-                except BrokenProcessPool:
-                    broken = True
-                    futures[future] = job
-                    continue
-                results[job.job_id] = result
-                progress.finish(result)
-            if broken:
-                # a worker died (killed, out of memory): jobs it was running are failed, the others re-queued
-                pool.shutdown(wait=False, cancel_futures=True)
-                for job in list(futures.values()):
-                    status = read_status(job.folder)
-                    if status and status.get("status") == "running":
-                        result = _fail_unstarted(job, "its worker process died")
-                        results[job.job_id] = result
-                        progress.finish(result)
-                    else:
-                        pending[job.job_id] = job
-                futures.clear()
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    with _sigterm_raises():
+        try:
             submit_ready()
-            progress.report()
-        if pending:  # cannot happen with planned jobs: every dependency is a planned job
-            raise RuntimeError(f"jobs left whose dependency never ran: {sorted(pending)}")
-    except BaseException:
-        # Ctrl-C (which reaches the workers too) or an error here: do not wait for the running jobs; they resume
-        # from their checkpoints on the next call
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+            while futures:
+                finished, _ = wait(list(futures), timeout=poll_s, return_when=FIRST_COMPLETED)
+                broken = False
+                for future in finished:
+                    job = futures.pop(future)
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        futures[future] = job
+                        continue
+                    results[job.job_id] = result
+                    progress.finish(result)
+                if broken:
+                    # a worker died (killed, out of memory): jobs it was running are failed, the others re-queued
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    for job in list(futures.values()):
+                        status = read_status(job.folder)
+                        if status and status.get("status") == "running":
+                            result = _fail_unstarted(job, "its worker process died")
+                            results[job.job_id] = result
+                            progress.finish(result)
+                        else:
+                            pending[job.job_id] = job
+                    futures.clear()
+                    pool = new_pool()
+                submit_ready()
+                progress.report()
+            if pending:  # cannot happen with planned jobs: every dependency is a planned job
+                raise RuntimeError(f"jobs left whose dependency never ran: {sorted(pending)}")
+        except BaseException:
+            # Ctrl-C, SIGTERM or an error here: stop the running jobs (they resume from their checkpoints on the next
+            # call) rather than leave them running without a driver
+            _stop_workers(pool)
+            raise
+        pool.shutdown(wait=True)
 
 
 def run_ray(

@@ -1,0 +1,29 @@
+"""The update-rate benchmark runs end to end at a tiny size and records what its numbers need (machine, FLOPs)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_updates_per_second_writes_rates_ratio_flops_and_machine(tmp_path: Path) -> None:
+    out = tmp_path / "rates.json"
+    command = [sys.executable, str(ROOT / "benchmarks" / "updates_per_second.py"), "--algos", "fql", "--modes", "fp32"]
+    command += ["--width", "16", "--depth", "1", "--batch", "8", "--windows", "2", "--window-seconds", "0.05"]
+    command += ["--warmup", "1", "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "CFP/O2O cost ratio" in done.stdout and "FLOP model" in done.stdout
+    record = json.loads(out.read_text())
+    machine = record["machine"]
+    assert {"cpu_model", "torch_cpu_capability", "hardware_bf16_flags", "bf16_emulated"} <= set(machine)
+    assert record["torch_threads"] == 1
+    row = record["results"]["fql"]["modes"]["fp32"]
+    assert len(row["o2o"]["windows"]) == 2 and row["o2o"]["median"] > 0 and row["cfp"]["median"] > 0
+    assert row["cfp_over_o2o_cost"] == row["o2o"]["median"] / row["cfp"]["median"]
+    flops = record["results"]["fql"]["flops"]
+    assert 0 < flops["cfp"] < flops["o2o"]  # the CFP update has no critic work
