@@ -22,7 +22,7 @@ sampling.
 
 Usage (on one pinned core; JAX-free, so ``taskset`` only isolates the run from other work)::
 
-    taskset -c 0 python benchmarks/updates_per_second.py --algos fql qcfql qc --modes fp32 bf16-compile
+    taskset -c 0 python benchmarks/updates_per_second.py --algos fql qcfql qc   # fp32, fp32-compile (+ bf16-compile)
     python benchmarks/updates_per_second.py --width 64 --depth 2 --batch 64 --windows 2 --window-seconds 1
     python benchmarks/updates_per_second.py --device cuda --modes fp32 fp32-compile bf16-compile
 """
@@ -232,7 +232,13 @@ def _cpuinfo() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=list(registry.FAMILIES), choices=registry.FAMILIES)
-    parser.add_argument("--modes", nargs="+", default=["fp32", "bf16-compile"], choices=list(MODES))
+    parser.add_argument(
+        "--modes",
+        nargs="+",
+        default=None,
+        choices=list(MODES),
+        help="default: fp32 and fp32-compile, plus bf16-compile on a GPU or a CPU with hardware bf16",
+    )
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--depth", type=int, default=4)
     parser.add_argument("--batch", type=int, default=256)
@@ -248,6 +254,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    if args.modes is None:
+        native_bf16 = args.device.startswith("cuda") or bf16_is_emulated() is False
+        args.modes = ["fp32", "fp32-compile"] + (["bf16-compile"] if native_bf16 else [])
     if args.device.startswith("cuda"):
         th.backends.cuda.matmul.allow_tf32 = True
         th.backends.cudnn.allow_tf32 = True
