@@ -156,3 +156,35 @@ def test_a_damaged_record_is_listed_not_fatal(tmp_path: Path) -> None:
     (tmp_path / "res" / "runs" / damaged / "evaluations.json").write_text("{")
     results = load_results(tmp_path / "res")
     assert len(results.runs) == 11 and "unreadable evaluations.json: JSONDecodeError" in results.missing[damaged]
+
+
+def test_compare_pairs_the_seeds_two_grids_share(tmp_path: Path) -> None:
+    from sb3_cfp.experiments.__main__ import main
+    from sb3_cfp.experiments.report import compare_results
+
+    study = fake_results(tmp_path / "study", [0, 1, 2, 3], np.random.default_rng(4))
+    control = fake_results(tmp_path / "control", [1, 2, 3, 7], np.random.default_rng(5))
+    comparison = compare_results(tmp_path / "study", tmp_path / "control", "online", "offline", reps=500, seed=1)
+    assert len(comparison["rows"]) == 6  # 2 methods x 3 tasks
+    row = next(r for r in comparison["rows"] if r["method"] == "fql_cfp" and r["task"] == TASKS[2])
+    assert row["seeds"] == [1, 2, 3]  # only the shared seeds, paired by seed
+    a = [r["evaluations"][-1]["success_rate"] for r in _runs(study, "fql_cfp", TASKS[2]) if r["seed"] in (1, 2, 3)]
+    b = [r["evaluations"][0]["success_rate"] for r in _runs(control, "fql_cfp", TASKS[2]) if r["seed"] in (1, 2, 3)]
+    assert row["a"] == a and row["b"] == b
+    diff = np.subtract(a, b)
+    assert row["difference"]["mean"] == pytest.approx(diff.mean())
+    low, high = row["difference"]["ci"]
+    assert diff.min() - 1e-12 <= low <= diff.mean() <= high <= diff.max() + 1e-12
+    assert row["a_higher"] == int((diff > 0).sum())
+    with pytest.raises(ValueError, match="unknown field"):
+        compare_results(tmp_path / "study", tmp_path / "control", "final")
+    other = fake_results(tmp_path / "other", [9], np.random.default_rng(6))
+    assert other
+    with pytest.raises(ValueError, match="share no finished"):
+        compare_results(tmp_path / "study", tmp_path / "other")
+    out = tmp_path / "cmp" / "control.md"
+    assert (
+        main(["compare", str(tmp_path / "study"), str(tmp_path / "control"), "--field-b", "offline", "--out", str(out)])
+        == 0
+    )
+    assert "A − B (paired)" in out.read_text() and json.loads(out.with_suffix(".json").read_text())["rows"]

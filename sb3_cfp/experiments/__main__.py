@@ -6,6 +6,7 @@ Usage::
                                               [--ray-address ADDRESS]
     python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
+    python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
 
 ``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
 """
@@ -49,6 +50,16 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--out", required=True, help="report directory")
     report.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
     report.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
+    compare = sub.add_parser(
+        "compare", help="set a number of grid A's runs against the same seeds of grid B (a control), paired"
+    )
+    compare.add_argument("a", help="results directory A (e.g. the study)")
+    compare.add_argument("b", help="results directory B (e.g. its control)")
+    compare.add_argument("--field-a", default="online", help="number of A's runs (default: online)")
+    compare.add_argument("--field-b", default="online", help="number of B's runs (default: online)")
+    compare.add_argument("--out", default=None, help="write the table (markdown) and FILE.json beside it")
+    compare.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
+    compare.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
     show = sub.add_parser("show", help="list the runs of a grid and the offline phases they share")
     show.add_argument("grid", help="grid YAML file")
     return parser
@@ -89,6 +100,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"report of {len(report['tasks'])} tasks x {len(report['methods'])} methods written to {args.out} "
                 f"({len(report['missing_runs'])} runs unfinished)"
             )
+            return 0
+        if args.command == "compare":
+            import json
+            from pathlib import Path
+
+            from sb3_cfp.experiments.report import DEFAULT_REPS, compare_results, compare_table
+
+            comparison = compare_results(
+                args.a, args.b, args.field_a, args.field_b, reps=args.reps or DEFAULT_REPS, seed=args.seed
+            )
+            table = compare_table(comparison)
+            print(table)
+            if args.out:
+                out = Path(args.out)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text(table)
+                out.with_suffix(".json").write_text(json.dumps(comparison, indent=1) + "\n")
             return 0
         grid = load_grid(args.grid)
         print(f"{grid.name}: {describe_runs(grid.runs)}")

@@ -897,6 +897,127 @@ def ablation_algorithms(report: dict[str, Any]) -> list[str]:
 
 
 # -------------------------------------------------------------------------------------------------- writing
+COMPARE_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return")
+"""Per-run numbers :func:`compare_results` can set against each other."""
+
+
+def paired_interval(a: np.ndarray, b: np.ndarray, reps: int, seed: int) -> tuple[float, list[float]]:
+    """Mean of the per-seed differences ``a - b`` with a percentile 95% CI from resampling the seeds.
+
+    :param a: (n,) scores, one per seed
+    :param b: (n,) scores of the same seeds
+    :param reps: bootstrap replications
+    :param seed: generator seed
+    """
+    diff = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    boot = diff[_random_state(seed).randint(0, len(diff), size=(reps, len(diff)))].mean(axis=1)
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return float(diff.mean()), [float(low), float(high)]
+
+
+def _mean_interval(x: np.ndarray, reps: int, seed: int) -> dict[str, Any]:
+    x = np.asarray(x, dtype=float)
+    boot = x[_random_state(seed).randint(0, len(x), size=(reps, len(x)))].mean(axis=1)
+    return {"mean": float(x.mean()), "ci": [float(v) for v in np.percentile(boot, [2.5, 97.5])]}
+
+
+def compare_results(
+    a_dir: str | Path,
+    b_dir: str | Path,
+    field_a: str = "online",
+    field_b: str = "online",
+    reps: int = DEFAULT_REPS,
+    seed: int = DEFAULT_SEED,
+) -> dict[str, Any]:
+    """Set one number of every run of grid A against one number of the same (method, task, seed) in grid B.
+
+    The use: a control grid. A study's success after fine-tuning (``field_a="online"``) against a control that
+    spends the same updates on the offline data alone (``field_b="offline"``), seed by seed: each seed's two runs
+    share their first offline updates, so the difference is paired.
+
+    :param a_dir: results directory of grid A
+    :param b_dir: results directory of grid B
+    :param field_a: the number of A's runs (one of :data:`COMPARE_FIELDS`)
+    :param field_b: the number of B's runs
+    :param reps: bootstrap replications
+    :param seed: generator seed
+    :return: per (method, task): the seeds, both numbers per seed, their means with CIs and the paired difference
+    :raises ValueError: for an unknown field, or when the grids share no (method, task, seed)
+    """
+    for field in (field_a, field_b):
+        if field not in COMPARE_FIELDS:
+            raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
+    a, b = load_results(a_dir), load_results(b_dir)
+    rows = []
+    for method in a.methods():
+        for task in a.tasks():
+            runs_b = {r.seed: r for r in b.select(method, task)}
+            pairs = [(r, runs_b[r.seed]) for r in a.select(method, task) if r.seed in runs_b]
+            if not pairs:
+                continue
+            va = np.array([getattr(ra, field_a) for ra, _ in pairs])
+            vb = np.array([getattr(rb, field_b) for _, rb in pairs])
+            diff, ci = paired_interval(va, vb, reps, seed)
+            rows.append(
+                {
+                    "method": method,
+                    "task": task,
+                    "seeds": [ra.seed for ra, _ in pairs],
+                    "a": [float(v) for v in va],
+                    "b": [float(v) for v in vb],
+                    "a_mean": _mean_interval(va, reps, seed),
+                    "b_mean": _mean_interval(vb, reps, seed),
+                    "difference": {"mean": diff, "ci": ci},
+                    "a_higher": int((va > vb).sum()),
+                }
+            )
+    if not rows:
+        raise ValueError(f"{str(a_dir)!r} and {str(b_dir)!r} share no finished (method, task, seed)")
+    return {
+        "a": {"dir": str(a_dir), "grid": a.name, "field": field_a, "missing": a.missing},
+        "b": {"dir": str(b_dir), "grid": b.name, "field": field_b, "missing": b.missing},
+        "bootstrap": {"reps": reps, "seed": seed, "method": "percentile, over seeds"},
+        "rows": rows,
+    }
+
+
+def compare_table(comparison: dict[str, Any]) -> str:
+    """The comparison of :func:`compare_results` as a markdown table (success rates in percent).
+
+    :param comparison: its return value
+    """
+    a, b = comparison["a"], comparison["b"]
+    percent = all(f in ("offline", "start", "online") for f in (a["field"], b["field"]))
+    fmt = _pct if percent else (lambda v: f"{v:.1f}")
+    cell = lambda e: f"{fmt(e['mean'])} [{fmt(e['ci'][0])}, {fmt(e['ci'][1])}]"  # noqa: E731
+    header = [
+        "method",
+        "task",
+        "seeds",
+        f"A: {a['grid']} {a['field']}",
+        f"B: {b['grid']} {b['field']}",
+        "A − B (paired)",
+        "A > B",
+        "per seed (A / B)",
+    ]
+    rows = [
+        [
+            _method_header(r["method"]),
+            r["task"],
+            str(len(r["seeds"])),
+            cell(r["a_mean"]),
+            cell(r["b_mean"]),
+            cell(r["difference"]),
+            f"{r['a_higher']}/{len(r['seeds'])}",
+            ", ".join(f"{s}: {fmt(x)} / {fmt(y)}" for s, x, y in zip(r["seeds"], r["a"], r["b"])),
+        ]
+        for r in comparison["rows"]
+    ]
+    unit = "success rate in %" if percent else "mean return"
+    note = f"\n({unit}; mean over seeds [95% bootstrap CI over seeds, {comparison['bootstrap']['reps']} reps])\n"
+    return _markdown(header, rows) + note
+
+
 def write_report(
     results_dir: str | Path, out: str | Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED, dpi: int = 80
 ) -> dict[str, Any]:
