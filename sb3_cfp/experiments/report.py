@@ -1015,7 +1015,8 @@ def compare_table(comparison: dict[str, Any]) -> str:
     ]
     unit = "success rate in %" if percent else "mean return"
     note = f"\n({unit}; mean over seeds [95% bootstrap CI over seeds, {comparison['bootstrap']['reps']} reps])\n"
-    return _markdown(header, rows) + note
+    title = f"# {a['grid']} ({a['field']}) against {b['grid']} ({b['field']}), seed by seed\n\n"
+    return title + _markdown(header, rows) + note
 
 
 def write_report(
