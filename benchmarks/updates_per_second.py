@@ -45,7 +45,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_cfp import registry
-from sb3_cfp.common.precision import NATIVE_BF16_FLAGS, bf16_is_emulated, cpu_flags
+from sb3_cfp.common.precision import NATIVE_BF16_FLAGS, bf16_is_emulated, cpu_flags, read_cpuinfo
 from sb3_cfp.datasets import OfflineDataset
 
 MODES: dict[str, dict[str, Any]] = {
@@ -210,23 +210,17 @@ def print_report(results: dict[str, Any], args: argparse.Namespace) -> None:
 
 def machine_record(affinity: list[int] | None) -> dict[str, Any]:
     """What decides the speed of the CPU path: the model, torch's vector capability and the hardware-bf16 flags."""
-    flags = cpu_flags() or set()
-    model = next(
-        (line.split(":", 1)[1].strip() for line in _cpuinfo().splitlines() if line.startswith("model name")), ""
-    )
+    cpuinfo = read_cpuinfo() or ""
+    flags = cpu_flags(cpuinfo)
+    model = next((line.split(":", 1)[1].strip() for line in cpuinfo.splitlines() if line.startswith("model name")), "")
     return {
         "platform": platform.platform(),
         "cpu_model": model or platform.processor(),
         "torch_cpu_capability": th.backends.cpu.get_cpu_capability(),
-        "hardware_bf16_flags": sorted(flags & set(NATIVE_BF16_FLAGS)),
-        "bf16_emulated": bf16_is_emulated(),
+        "hardware_bf16_flags": sorted((flags or set()) & set(NATIVE_BF16_FLAGS)),
+        "bf16_emulated": bf16_is_emulated(flags) if flags is not None else None,
         "cpu_affinity": affinity,
     }
-
-
-def _cpuinfo() -> str:
-    path = Path("/proc/cpuinfo")
-    return path.read_text(errors="replace") if path.is_file() else ""
 
 
 def main() -> None:
@@ -254,19 +248,18 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    machine = machine_record(sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None)
     if args.modes is None:
-        native_bf16 = args.device.startswith("cuda") or bf16_is_emulated() is False
+        native_bf16 = args.device.startswith("cuda") or machine["bf16_emulated"] is False
         args.modes = ["fp32", "fp32-compile"] + (["bf16-compile"] if native_bf16 else [])
     if args.device.startswith("cuda"):
         th.backends.cuda.matmul.allow_tf32 = True
         th.backends.cudnn.allow_tf32 = True
     dataset = synthetic_dataset(20_000, args.obs_dim, args.action_dim)
     results = {family: benchmark(family, args, dataset) for family in args.algos}
-    machine = machine_record(sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None)
-    print(
-        f"CPU: {machine['cpu_model']}; torch capability {machine['torch_cpu_capability']}; hardware bf16 "
-        f"{machine['hardware_bf16_flags'] or 'none (bf16 is emulated)'}"
-    )
+    emulated = machine["bf16_emulated"]
+    bf16 = machine["hardware_bf16_flags"] if emulated is False else ("unknown" if emulated is None else "none")
+    print(f"CPU: {machine['cpu_model']}; torch capability {machine['torch_cpu_capability']}; hardware bf16 {bf16}")
     print_report(results, args)
     if args.out is not None:
         record = {

@@ -40,16 +40,20 @@ NATIVE_BF16_FLAGS: tuple[str, ...] = ("amx_bf16", "avx512_bf16")
 """x86 CPU flags (as ``/proc/cpuinfo`` names them) of hardware bf16 matmuls; without either, bf16 is emulated."""
 
 
+def read_cpuinfo() -> str | None:
+    """The text of ``/proc/cpuinfo``, or ``None`` where there is none (not Linux)."""
+    path = Path("/proc/cpuinfo")
+    return path.read_text(errors="replace") if path.is_file() else None
+
+
 def cpu_flags(cpuinfo: str | None = None) -> set[str] | None:
     """The CPU's feature flags from ``/proc/cpuinfo`` text, or ``None`` where they cannot be read.
 
-    :param cpuinfo: the text to parse (default: read ``/proc/cpuinfo``, Linux only)
+    :param cpuinfo: the text to parse (default: :func:`read_cpuinfo`)
     """
+    cpuinfo = read_cpuinfo() if cpuinfo is None else cpuinfo
     if cpuinfo is None:
-        path = Path("/proc/cpuinfo")
-        if not path.is_file():
-            return None
-        cpuinfo = path.read_text(errors="replace")
+        return None
     for line in cpuinfo.splitlines():
         key, _, value = line.partition(":")
         if key.strip() in ("flags", "Features"):

@@ -909,13 +909,12 @@ def paired_interval(a: np.ndarray, b: np.ndarray, reps: int, seed: int) -> tuple
     :param reps: bootstrap replications
     :param seed: generator seed
     """
-    diff = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    boot = diff[_random_state(seed).randint(0, len(diff), size=(reps, len(diff)))].mean(axis=1)
-    low, high = np.percentile(boot, [2.5, 97.5])
-    return float(diff.mean()), [float(low), float(high)]
+    entry = _mean_interval(np.asarray(a, dtype=float) - np.asarray(b, dtype=float), reps, seed)
+    return entry["mean"], entry["ci"]
 
 
 def _mean_interval(x: np.ndarray, reps: int, seed: int) -> dict[str, Any]:
+    """Mean of ``x`` with a percentile 95% CI from resampling its entries with replacement."""
     x = np.asarray(x, dtype=float)
     boot = x[_random_state(seed).randint(0, len(x), size=(reps, len(x)))].mean(axis=1)
     return {"mean": float(x.mean()), "ci": [float(v) for v in np.percentile(boot, [2.5, 97.5])]}

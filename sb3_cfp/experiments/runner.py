@@ -296,14 +296,15 @@ def bind_to_driver(driver_pid: int, poll_s: float = 1.0) -> None:
     :param driver_pid: the pid of the driver process that created the pool
     :param poll_s: seconds between parent checks of the fallback watcher
     """
-    if sys.platform.startswith("linux"):
+    linux = sys.platform.startswith("linux")
+    if linux:
         import ctypes
 
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
     if os.getppid() != driver_pid:  # the driver died before the line above took effect
         os._exit(1)
-    if not sys.platform.startswith("linux"):
+    if not linux:
 
         def watch() -> None:
             while os.getppid() == driver_pid:
