@@ -256,8 +256,10 @@ def test_deterministic_predict_is_deterministic_and_default_is_stochastic(key: s
 def test_predict_without_state_warns_once_for_chunks() -> None:
     model = make_model("qcfql")
     obs = np.zeros((1, 4), np.float32)
-    with pytest.warns(UserWarning, match="closed loop"):
+    with pytest.warns(UserWarning, match="closed loop") as record:
         model.predict(obs)
+    # through SB3's predict into the policy's: the warning points at the user's call, this line
+    assert [w.filename for w in record if "closed loop" in str(w.message)] == [__file__]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         model.predict(obs)  # once only

@@ -130,8 +130,9 @@ def test_compile_failure_falls_back_loudly(monkeypatch: pytest.MonkeyPatch) -> N
         return call
 
     monkeypatch.setattr(th, "compile", broken)
-    with pytest.warns(UserWarning, match="torch.compile of the update failed.*simulated compiler failure"):
+    with pytest.warns(UserWarning, match="torch.compile of the update failed.*simulated compiler failure") as record:
         model.pretrain()
+    assert {w.filename for w in record if "torch.compile" in str(w.message)} == {__file__}  # the user's line
     assert model.offline_updates == 2 and model.compile_update is False
 
 
@@ -165,3 +166,20 @@ def test_bf16_on_a_cpu_without_hardware_bf16_warns(emulated: bool, monkeypatch: 
     assert len(messages) == (1 if emulated else 0)
     if emulated:
         assert "precision='fp32'" in messages[0]
+
+
+def test_the_bf16_warning_points_at_the_users_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    import warnings
+    from pathlib import Path
+
+    import helpers
+
+    from sb3_cfp.common import precision
+
+    monkeypatch.setattr(precision, "bf16_is_emulated", lambda: True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        make_model("fql_cfp", precision="bf16")  # FQL_CFP.__init__ -> FQL.__init__ -> base __init__ -> the warning
+    [warning] = [w for w in caught if "AMX-BF16" in str(w.message)]
+    # the first frame outside sb3_cfp and Stable-Baselines3 is make_model's constructor call, in tests/helpers.py
+    assert Path(warning.filename).resolve() == Path(helpers.__file__).resolve()

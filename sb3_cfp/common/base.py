@@ -62,6 +62,7 @@ from sb3_cfp.common.validation import (
     check_q_agg,
     check_real,
     check_replay_buffer_class,
+    user_stacklevel,
 )
 from sb3_cfp.datasets import DatasetRef, check_spaces
 
@@ -833,7 +834,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             warnings.warn(
                 f"{type(self).__name__}: torch.compile of the update failed ({type(exc).__name__}: {exc}); "
                 "training goes on eagerly (compile_update=False)",
-                stacklevel=3,
+                stacklevel=user_stacklevel(),
             )
             self.compile_update, self._compiled_losses = False, None
             return self._losses(batch, noise, critic, q_loss)

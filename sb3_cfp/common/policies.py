@@ -21,7 +21,7 @@ from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.flow import OneStepPolicy, VelocityField
 from sb3_cfp.common.networks import CriticEnsemble
 from sb3_cfp.common.precision import check_precision
-from sb3_cfp.common.validation import check_count, check_q_agg
+from sb3_cfp.common.validation import check_count, check_q_agg, user_stacklevel
 
 DEFAULT_ARCH = [512, 512, 512, 512]
 
@@ -239,7 +239,7 @@ class FlowPolicy(BasePolicy):
                 f"{type(self).__name__}.predict() without state: a new chunk of {self.horizon} actions is sampled at "
                 "every call and only its first action is used (closed loop), while training executes chunks open "
                 "loop. Pass state=<returned state> and episode_start=<dones> to execute chunks open loop.",
-                stacklevel=2,
+                stacklevel=user_stacklevel(),
             )
             self._warned_no_state = True
         if self.horizon == 1:

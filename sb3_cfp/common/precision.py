@@ -19,6 +19,8 @@ from pathlib import Path
 import torch as th
 from torch.nn import functional as F
 
+from sb3_cfp.common.validation import user_stacklevel
+
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 
 _SQRT_2_OVER_PI = 0.7978845608028654
@@ -94,7 +96,7 @@ def warn_if_bf16_emulated(precision: str, device: th.device | str) -> bool:
         f"{th.backends.cpu.get_cpu_capability()}): bf16 matmuls are emulated here, and an update was measured "
         "10-14x slower in bf16 than in fp32 on such a CPU. The results are correct but slow; use precision='fp32'.",
         UserWarning,
-        stacklevel=3,
+        stacklevel=user_stacklevel(),
     )
     return True
 

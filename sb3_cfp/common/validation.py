@@ -6,10 +6,32 @@ Errors name the parameter and the value, so a bad YAML entry or keyword argument
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import stable_baselines3
+
+_LIBRARY_DIRS: tuple[str, ...] = (
+    f"{Path(__file__).resolve().parents[1]}/",
+    f"{Path(stable_baselines3.__file__).resolve().parent}/",
+)
+"""sb3_cfp's and Stable-Baselines3's package folders: the frames a warning skips to reach the user's line."""
+
+
+def user_stacklevel() -> int:
+    """The ``warnings.warn`` ``stacklevel`` of the first frame outside sb3_cfp and Stable-Baselines3.
+
+    Call it from the function that warns: the warning then points at the user's line (``model = FQL(...)``,
+    ``model.predict(...)``) however deep in the library it was raised (``skip_file_prefixes`` needs Python 3.12).
+    """
+    frame, level = sys._getframe(1), 1
+    while frame.f_back is not None and str(Path(frame.f_code.co_filename).resolve()).startswith(_LIBRARY_DIRS):
+        frame, level = frame.f_back, level + 1
+    return level
+
 
 Q_AGGREGATIONS: tuple[str, ...] = ("mean", "min")
 """How an ensemble's values are aggregated in TD targets and best-of-N scores ('mean': the references' default)."""
