@@ -60,6 +60,40 @@ def test_shared_pretraining_is_bit_identical_to_own_pretraining(ogbench_data_dir
     runs = tmp_path / "shared" / "runs" / "fql_cfp" / TASK
     two, four = (policy_state(runs / label / "seed3" / "model.zip") for label in ("warmup_steps=2", "warmup_steps=4"))
     assert not same_state(two, four)
+    # the evaluation after the shared offline phase ran once, in one of the two runs; the other recorded it
+    offline = {label: read_json(runs / label / "seed3" / "evaluations.json")["evaluations"][0] for label in
+               ("warmup_steps=2", "warmup_steps=4")}  # fmt: skip
+    assert sorted("reused_from" in e for e in offline.values()) == [False, True]
+    assert len({json.dumps(e["returns"]) for e in offline.values()}) == 1
+    shared_file = pretrained[0] / "offline_evaluation_e2_s103000.json"
+    assert read_json(shared_file)["evaluation"]["returns"] == offline["warmup_steps=2"]["returns"]
+    own_runs = tmp_path / "own" / "runs" / "fql_cfp" / TASK
+    assert not any("reused_from" in read_json(own_runs / label / "seed3" / "evaluations.json")["evaluations"][0]
+                   for label in ("warmup_steps=2", "warmup_steps=4"))  # fmt: skip
+
+
+def test_a_shared_offline_evaluation_of_another_model_is_not_reused(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=[3], algorithm_overrides={})
+    spec["overrides"]["warmup_steps"] = [2, 4]
+    grid = load_grid(spec)
+    run_grid(grid, tmp_path / "res", backend="serial", printer=None)
+    [pretrained] = (tmp_path / "res" / "pretrained").iterdir()
+    shared_file = pretrained / "offline_evaluation_e2_s103000.json"
+    shared = read_json(shared_file)
+    reused = next(f for f in run_folders(tmp_path / "res")
+                  if "reused_from" in read_json(f / "evaluations.json")["evaluations"][0])  # fmt: skip
+    # as if model.zip had been made again since: the stored result is of another model
+    shared["model_sha256"] = "0" * 64
+    shared["evaluation"]["returns"] = [123.0, 456.0]
+    shared_file.write_text(json.dumps(shared))
+    for path in reused.iterdir():
+        path.unlink()
+    reused.rmdir()
+    summary = run_grid(grid, tmp_path / "res", backend="serial", printer=None)
+    assert summary.done == 1
+    first = read_json(reused / "evaluations.json")["evaluations"][0]
+    assert "reused_from" not in first and first["returns"] != [123.0, 456.0] and first["eval_wall_s"] > 0
+    assert read_json(shared_file)["model_sha256"] != "0" * 64  # rewritten for the model there now
 
 
 class SimulatedCrashError(RuntimeError):

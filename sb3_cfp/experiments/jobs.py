@@ -13,11 +13,18 @@ that ran its own offline phase with the same seed: evaluations run inside
 :func:`~sb3_cfp.common.checkpoints.isolated_rng`, saving and loading are exact, and the offline data are
 reloaded deterministically (tested in ``tests/test_experiments_resume.py``).
 
+For the same reason the evaluation after the offline phase is a fact of the pretrained model and the evaluation
+protocol (episodes and their seeds), not of the run: the first run that evaluates a shared model writes the result
+to ``pretrained/<key>/offline_evaluation_e<episodes>_s<seed>.json`` with the SHA-256 of ``model.zip``, and every
+other run of that key with the same protocol (an ablation of the warm-up or of an online setting) records it,
+marked ``reused_from``, instead of running the episodes again. A file whose model hash differs is ignored.
+
 :func:`execute` never raises: a failure is recorded in the job's status file with its traceback and returned.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import time
@@ -83,6 +90,14 @@ def _record_dependency_failure(job: dict[str, Any], dependency: dict[str, Any]) 
 
 
 # ---------------------------------------------------------------------------------------------------- building
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def make_env(config: Any) -> Any:
     """The training env of a run: ``gymnasium.make(env_id, **env_kwargs)``.
 
@@ -332,6 +347,35 @@ class _Run:
         self.records["evaluations"].append({**previous, "phase": phase, "eval_wall_s": 0.0, "reused_from": source})
         self._write_records()
 
+    def _shared_offline_evaluation(self) -> Path | None:
+        """Where the evaluation after the offline phase of the shared pretrained model is kept (None without reuse)."""
+        pretrained = self.job.get("pretrained_dir")
+        if pretrained is None:
+            return None
+        return Path(pretrained) / f"offline_evaluation_e{self.config.evaluation['episodes']}_s{self.eval_seed}.json"
+
+    def evaluate_offline(self) -> None:
+        """The evaluation after the offline phase: reused from the shared pretrained model when another run with
+        the same protocol already ran it on the same ``model.zip`` (see the module docstring), else run and shared."""
+        from sb3_cfp.experiments.checkpoints import write_json
+        from sb3_cfp.experiments.store import read_json
+
+        path = self._shared_offline_evaluation()
+        if path is None or int(self.model.num_timesteps) != 0:
+            self.evaluate("offline")
+            return
+        model_hash = _file_sha256(path.parent / "model.zip")
+        if path.is_file():
+            shared = read_json(path)
+            if shared.get("model_sha256") == model_hash:
+                entry = {**shared["evaluation"], "eval_wall_s": 0.0, "reused_from": f"pretrained/{path.parent.name}"}
+                self.records["evaluations"].append(entry)
+                self._write_records()
+                return
+        self.evaluate("offline")
+        write_json(path, {"model_sha256": model_hash, "run_id": self.config.run_id,
+                          "evaluation": self.records["evaluations"][-1]})  # fmt: skip
+
     def has_evaluation(self, phase: str) -> bool:
         """Whether the records hold an evaluation of ``phase``.
 
@@ -416,7 +460,7 @@ class _Run:
         done_steps = int(model.num_timesteps)
         self.records["evaluations"] = [e for e in self.records["evaluations"] if e["online_steps"] <= done_steps]
         if not self.has_evaluation("offline"):
-            self.evaluate("offline")
+            self.evaluate_offline()
         if model.paradigm == "cfp":
             self._warmup()
             if not self.has_evaluation("warmup"):
