@@ -150,3 +150,40 @@ def test_a_zero_update_warmup_reuses_the_offline_evaluation(ogbench_data_dir: Pa
         if reused:
             assert warmup["successes"] == offline["successes"] and warmup["eval_wall_s"] == 0.0
         assert record["compute"]["evaluation"]["count"] == len(record["evaluations"]) - reused
+
+
+def test_the_eta_counts_each_kind_of_job_and_skips_pretraining_already_on_disk(tmp_path: Path) -> None:
+    """Ten runs whose pretrained models are already there: the ten pretraining jobs will be skipped and must not
+    count as work left (the old estimate counted them as whole runs: 2.5x too long here)."""
+    import json
+    import time
+
+    from sb3_cfp.experiments.runner import Job, Progress
+
+    def folder(name: str, state: str | None, started: float = 0.0) -> dict[str, Any]:
+        path = tmp_path / name
+        path.mkdir(parents=True)
+        if state is not None:
+            status = {"status": state, "attempts": [{"started": started, "status": state}]}
+            (path / ("pretrain.json" if name.startswith("p") else "status.json")).write_text(json.dumps(status))
+        return {"dir": str(path)}
+
+    jobs = [Job(f"pretrain/{k}", "pretrain", folder(f"p{k}", "done")) for k in range(10)]
+    jobs += [Job(f"run/{k}", "run", folder(f"r{k}", None), depends_on=f"pretrain/{k}") for k in range(10)]
+    progress = Progress(tmp_path, "g", 10, 0, jobs, parallelism=2, printer=None)
+    assert progress.counts()["eta_s"] is None  # nothing finished yet: no estimate
+    for k in range(4):
+        progress.results[f"pretrain/{k}"] = {"job_id": f"pretrain/{k}", "status": "done", "skipped": True}
+    progress.results["run/0"] = {"job_id": "run/0", "status": "done", "wall_s": 1000.0}
+    progress.results["run/1"] = {"job_id": "run/1", "status": "done", "wall_s": 1200.0}
+    # runs 2 and 3 have been running for 600 s; runs 4..9 wait; pretraining 4..9 is on disk already
+    for k in (2, 3):
+        (tmp_path / f"r{k}" / "status.json").write_text(
+            json.dumps({"status": "running", "attempts": [{"started": time.time() - 600, "status": "running"}]})
+        )
+    progress.start = time.time() - 1200
+    eta = progress.counts()["eta_s"]
+    assert eta == pytest.approx((2 * (1100 - 600) + 6 * 1100) / 2, abs=5)
+    # a pretraining job that still has to run counts as the mean pretraining job (here: none finished, the mean job)
+    (tmp_path / "p9" / "pretrain.json").unlink()
+    assert progress.counts()["eta_s"] == pytest.approx(eta + 1100 / 2, abs=5)

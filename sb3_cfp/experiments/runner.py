@@ -151,8 +151,10 @@ class Progress:
     """Counts of the grid's runs (finished before / done / running / failed / pending) and an ETA.
 
     ``running`` is read from the jobs' status files (a job marks itself running when it starts), so it is exact on
-    both backends. The ETA is the mean wall time of the jobs finished in this call times the jobs left, divided by
-    the parallelism.
+    both backends. The ETA is the work left divided by the parallelism: each job left counts the mean wall time of
+    the jobs of its kind (pretraining or run) finished in this call, less the time it has been running; a
+    pretraining job whose model is already on disk (a resumed grid, or models copied from another grid with the
+    same keys) counts nothing, since it will be skipped.
 
     :param root: the results directory (``progress.json`` is written there)
     :param name: the grid's name
@@ -198,20 +200,21 @@ class Progress:
         done = sum(1 for j in runs if self.results.get(j.job_id, {}).get("status") == "done")
         failed = sum(1 for j in runs if self.results.get(j.job_id, {}).get("status") == "failed")
         running = 0
+        left: list[tuple[str, float]] = []  # (kind, seconds it has run) of every job still to finish
+        now = time.time()
         for job in self.jobs.values():
             if job.job_id in self.results:
                 continue
             status = read_status(job.folder)
             attempts = (status or {}).get("attempts") or [{}]
-            if status and status.get("status") == "running" and attempts[-1].get("started", 0) >= self.start:
+            state = (status or {}).get("status")
+            if state == "running" and attempts[-1].get("started", 0) >= self.start:
                 running += 1
+                left.append((job.kind, now - attempts[-1]["started"]))
+            elif not (job.kind == "pretrain" and state == "done"):
+                left.append((job.kind, 0.0))
         pretrain = [j for j in self.jobs.values() if j.kind == "pretrain"]
         pretrained = sum(1 for j in pretrain if j.job_id in self.results)
-        finished_walls = [r["wall_s"] for r in self.results.values() if not r.get("skipped")]
-        left = len(self.jobs) - len(self.results)
-        eta = None
-        if finished_walls and left:
-            eta = sum(finished_walls) / len(finished_walls) * left / self.parallelism
         return {
             "grid": self.name,
             "runs_total": self.total_runs,
@@ -222,10 +225,22 @@ class Progress:
             "runs_pending": len(runs) - done - failed,
             "pretraining_done": pretrained,
             "pretraining_total": len(pretrain),
-            "elapsed_s": time.time() - self.start,
-            "eta_s": eta,
-            "updated": time.time(),
+            "elapsed_s": now - self.start,
+            "eta_s": self._eta(left),
+            "updated": now,
         }
+
+    def _eta(self, left: Sequence[tuple[str, float]]) -> float | None:
+        walls: dict[str, list[float]] = {}
+        for job_id, result in self.results.items():
+            if not result.get("skipped") and "wall_s" in result:
+                walls.setdefault(self.jobs[job_id].kind, []).append(result["wall_s"])
+        if not walls or not left:
+            return None
+        every = [w for values in walls.values() for w in values]
+        mean = {kind: sum(values) / len(values) for kind, values in walls.items()}
+        fallback = sum(every) / len(every)
+        return sum(max(0.0, mean.get(kind, fallback) - ran) for kind, ran in left) / self.parallelism
 
     def report(self, force: bool = False) -> None:
         """Write ``progress.json``; print a line when the counts changed (or every 60 s).
