@@ -368,6 +368,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  {algo:<8} after pretraining {before} -> after {f['online_steps']} online steps {after} "
               f"{_ci(f['ci95'])}: {verdict}")  # fmt: skip
     print(f"  curve: {curve}")
+    print("  A rise during fine-tuning can come from the online data or from the extra updates alone: the control in "
+          "docs/results.md spends the same updates on the offline data only.")  # fmt: skip
     return summary
 
 
