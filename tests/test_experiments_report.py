@@ -188,3 +188,14 @@ def test_compare_pairs_the_seeds_two_grids_share(tmp_path: Path) -> None:
         == 0
     )
     assert "A − B (paired)" in out.read_text() and json.loads(out.with_suffix(".json").read_text())["rows"]
+    # at equal online steps: the point of each run's curve at that step
+    step = STEPS[1]
+    at = compare_results(tmp_path / "study", tmp_path / "control", f"online@{step}", f"online@{step}", reps=100)
+    row = next(r for r in at["rows"] if r["method"] == "fql" and r["task"] == TASKS[0])
+    expected = [next(e["success_rate"] for e in r["evaluations"] if e["online_steps"] == step)
+                for r in _runs(study, "fql", TASKS[0]) if r["seed"] in row["seeds"]]  # fmt: skip
+    assert row["a"] == expected and row["seeds"] == [1, 2, 3]
+    with pytest.raises(ValueError, match="no evaluation at online step 7"):
+        compare_results(tmp_path / "study", tmp_path / "control", "online@7")
+    with pytest.raises(ValueError, match="expected online@<online env steps>"):
+        compare_results(tmp_path / "study", tmp_path / "control", "online@ten")

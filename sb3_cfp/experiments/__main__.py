@@ -55,7 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("a", help="results directory A (e.g. the study)")
     compare.add_argument("b", help="results directory B (e.g. its control)")
-    compare.add_argument("--field-a", default="online", help="number of A's runs (default: online)")
+    fields = "offline, start, online, offline_return, online_return or online@<steps>"
+    compare.add_argument("--field-a", default="online", help=f"number of A's runs: {fields} (default: online)")
     compare.add_argument("--field-b", default="online", help="number of B's runs (default: online)")
     compare.add_argument("--out", default=None, help="write the table (markdown) and FILE.json beside it")
     compare.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")

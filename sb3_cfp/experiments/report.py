@@ -897,8 +897,32 @@ def ablation_algorithms(report: dict[str, Any]) -> list[str]:
 
 
 # -------------------------------------------------------------------------------------------------- writing
-COMPARE_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return")
-"""Per-run numbers :func:`compare_results` can set against each other."""
+COMPARE_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return", "online@<steps>")
+"""Per-run numbers :func:`compare_results` can set against each other; ``online@<steps>`` is the success on the
+run's curve at that online step (e.g. ``online@10000``: two grids at equal online steps)."""
+
+
+def run_field(run: RunRecord, field: str) -> float:
+    """One number of a run, by :data:`COMPARE_FIELDS` name.
+
+    :param run: the run
+    :param field: ``offline``, ``start``, ``online``, ``offline_return``, ``online_return`` or ``online@<steps>``
+    :raises ValueError: for an unknown field, or a step the run has no evaluation at
+    """
+    if field.startswith("online@"):
+        steps = field.removeprefix("online@")
+        if not steps.isdigit():
+            raise ValueError(f"field {field!r}: expected online@<online env steps>, e.g. online@10000")
+        points = dict(run.curve)
+        if int(steps) not in points:
+            raise ValueError(
+                f"field {field!r}: run {run.method} {run.env_id} seed {run.seed} has no evaluation at online step "
+                f"{steps} (it has {sorted(points)})"
+            )
+        return points[int(steps)]
+    if field not in COMPARE_FIELDS:
+        raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
+    return float(getattr(run, field))
 
 
 def paired_interval(a: np.ndarray, b: np.ndarray, reps: int, seed: int) -> tuple[float, list[float]]:
@@ -944,7 +968,7 @@ def compare_results(
     :raises ValueError: for an unknown field, or when the grids share no (method, task, seed)
     """
     for field in (field_a, field_b):
-        if field not in COMPARE_FIELDS:
+        if field not in COMPARE_FIELDS and not field.startswith("online@"):
             raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
     a, b = load_results(a_dir), load_results(b_dir)
     rows = []
@@ -954,8 +978,8 @@ def compare_results(
             pairs = [(r, runs_b[r.seed]) for r in a.select(method, task) if r.seed in runs_b]
             if not pairs:
                 continue
-            va = np.array([getattr(ra, field_a) for ra, _ in pairs])
-            vb = np.array([getattr(rb, field_b) for _, rb in pairs])
+            va = np.array([run_field(ra, field_a) for ra, _ in pairs])
+            vb = np.array([run_field(rb, field_b) for _, rb in pairs])
             diff, ci = paired_interval(va, vb, reps, seed)
             rows.append(
                 {
@@ -986,7 +1010,7 @@ def compare_table(comparison: dict[str, Any]) -> str:
     :param comparison: its return value
     """
     a, b = comparison["a"], comparison["b"]
-    percent = all(f in ("offline", "start", "online") for f in (a["field"], b["field"]))
+    percent = all(f in ("offline", "start", "online") or f.startswith("online@") for f in (a["field"], b["field"]))
     fmt = _pct if percent else (lambda v: f"{v:.1f}")
     cell = lambda e: f"{fmt(e['mean'])} [{fmt(e['ci'][0])}, {fmt(e['ci'][1])}]"  # noqa: E731
     header = [
