@@ -2,16 +2,14 @@
 # The control grid (experiments/cpu_study_lift_control.yml) found the study's 10k-update actors under-trained: 30k
 # (FQL) and 32k (FQL-CFP, critic-free) offline updates alone scored as high as or higher than 10k + 20k online. This
 # grid starts online fine-tuning from exactly those pretrained actors: its offline settings equal the control's, so
-# its pretraining keys are the control's and the runner reuses the control's pretrained models when they are copied
-# into its results directory (otherwise it pretrains them itself, about 15 minutes per run). Then FQL fine-tunes
+# its pretraining keys are the control's, and with --pretrained-from the runner copies the control's pretrained
+# models in and reuses them (without it, it pretrains them itself, about 15 minutes per run). Then FQL fine-tunes
 # actor and critic for 10k online env steps; FQL-CFP creates a fresh critic, warms it up for 2k updates on the
 # offline data and fine-tunes for 10k online env steps. 50 evaluation episodes after the offline phase (the same
 # models and start states as the control's, hence the same scores), after the warm-up and after 10k online steps.
 #
-#   python -c "from sb3_cfp.experiments import load_grid; from sb3_cfp.experiments.store import claim; \
-#       claim('results/cpu_study_lift_long', load_grid('experiments/cpu_study_lift_long.yml'))"
-#   cp -r results/cpu_study_lift_control/pretrained results/cpu_study_lift_long/   # (run refuses a folder without grid.json)
-#   python -m sb3_cfp.experiments run experiments/cpu_study_lift_long.yml --out results/cpu_study_lift_long --workers 2
+#   python -m sb3_cfp.experiments run experiments/cpu_study_lift_long.yml --out results/cpu_study_lift_long \
+#       --workers 2 --pretrained-from results/cpu_study_lift_control
 #   python -m sb3_cfp.experiments report results/cpu_study_lift_long --out docs/results/lift_long
 name: cpu_study_lift_long
 algorithms: [fql, fql_cfp]

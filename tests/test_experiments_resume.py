@@ -257,3 +257,38 @@ def test_a_killed_driver_takes_its_workers_with_it(signum: int, ogbench_data_dir
         if worker is not None and _alive(worker):
             os.kill(worker, signal.SIGKILL)
     assert process.returncode == (-signal.SIGKILL if signum == signal.SIGKILL else 128 + signal.SIGTERM)
+
+
+def test_a_grid_starts_from_the_pretrained_models_of_another(ogbench_data_dir: Path, tmp_path: Path, capsys) -> None:
+    """run --pretrained-from: a second grid with other online settings copies the first one's offline phases."""
+    from sb3_cfp.experiments.__main__ import main
+
+    first = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=[3], algorithm_overrides={})
+    first["overrides"]["warmup_steps"] = 2
+    run_grid(load_grid(first), tmp_path / "first", backend="serial", printer=None)
+    [source] = (tmp_path / "first" / "pretrained").iterdir()
+    second = {**first, "name": "second", "overrides": {**first["overrides"], "warmup_steps": [0, 4]}}
+    grid_file = write_grid(tmp_path / "second.yml", second)
+    out = tmp_path / "second"
+    args = ["run", str(grid_file), "--out", str(out), "--backend", "serial"]
+    assert main([*args, "--pretrained-from", str(tmp_path / "first")]) == 0
+    printed = capsys.readouterr().out
+    assert "1 pretrained models copied" in printed and "(0 offline phases run)" in printed
+    copied = out / "pretrained" / source.name
+    assert (copied / "model.zip").read_bytes() == (source / "model.zip").read_bytes()
+    for label in ("warmup_steps=0", "warmup_steps=4"):
+        record = read_json(out / "runs" / "fql_cfp" / TASK / label / "seed3" / "evaluations.json")
+        assert record["compute"]["offline"]["computed_in"] == f"pretrained/{source.name}"
+    # the offline evaluation equals the first grid's: the same model and start states
+    a = read_json(run_folders(tmp_path / "first")[0] / "evaluations.json")["evaluations"][0]
+    b = read_json(out / "runs" / "fql_cfp" / TASK / "warmup_steps=0" / "seed3" / "evaluations.json")["evaluations"][0]
+    assert a["returns"] == b["returns"]
+    # errors: not a results directory; no shared key (other offline settings)
+    assert main([*args, "--pretrained-from", str(tmp_path / "nowhere")]) != 0
+    assert "not a results directory" in capsys.readouterr().err
+    other = {**second, "name": "other", "overrides": {**second["overrides"], "offline_steps": 5}}
+    other_file = write_grid(tmp_path / "other.yml", other)
+    assert main(["run", str(other_file), "--out", str(tmp_path / "o"), "--backend", "serial",
+                 "--pretrained-from", str(tmp_path / "first")]) != 0  # fmt: skip
+    assert "holds no finished pretrained model" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "runs").exists()  # nothing ran

@@ -44,6 +44,12 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="address of an existing Ray cluster (e.g. 'auto' on a cluster node); default: a local Ray instance",
     )
+    run.add_argument(
+        "--pretrained-from",
+        default=None,
+        help="another results directory: its finished pretrained models with this grid's pretraining keys are "
+        "copied in first, and their runs start from them",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     report = sub.add_parser("report", help="write the tables and plots of a results directory")
     report.add_argument("results", help="results directory")
@@ -85,6 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 workers=args.workers,
                 ray_address=args.ray_address,
                 printer=None if args.quiet else lambda line: print(line, flush=True),
+                pretrained_from=args.pretrained_from,
             )
             print(
                 f"{summary.done} runs done, {summary.skipped} finished before, {len(summary.failed)} failed "

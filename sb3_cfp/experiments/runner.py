@@ -35,6 +35,7 @@ from sb3_cfp.experiments.store import (
     StatusFile,
     claim,
     driver_lock,
+    import_pretrained,
     is_done,
     pretrain_dir,
     read_status,
@@ -487,6 +488,7 @@ def run_grid(
     workers: int | None = None,
     ray_address: str | None = None,
     printer: Callable[[str], None] | None = print,
+    pretrained_from: str | Path | None = None,
 ) -> GridSummary:
     """Run every unfinished run of ``grid`` into the results directory ``out``.
 
@@ -500,6 +502,8 @@ def run_grid(
     :param workers: local: pool size (default :func:`free_cores`); ray: CPUs of a local instance (default: Ray's)
     :param ray_address: ray: address of an existing cluster (None: a local instance)
     :param printer: where progress lines go (None: silent)
+    :param pretrained_from: another results directory whose finished pretrained models with this grid's keys are
+        copied in first (:func:`~sb3_cfp.experiments.store.import_pretrained`), so their runs skip the offline phase
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
@@ -508,6 +512,10 @@ def run_grid(
     start = time.time()
     root = claim(Path(out).absolute(), grid)  # jobs get absolute paths (Ray workers need not share our cwd)
     with driver_lock(root):
+        if pretrained_from is not None:
+            copied = import_pretrained(root, grid, pretrained_from)
+            if printer is not None:
+                printer(f"[{grid.name}] {len(copied)} pretrained models copied from {pretrained_from}")
         jobs, skipped = plan_jobs(grid, root)
         if backend == "local":
             parallelism = workers or free_cores()

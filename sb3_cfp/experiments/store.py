@@ -29,6 +29,7 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
 import socket
 import time
 import traceback
@@ -131,6 +132,44 @@ def claim(root: str | Path, grid: Grid) -> Path:
     (folder / "grid.yml").write_text(yaml.safe_dump(grid.spec, sort_keys=False))
     write_json(manifest_path, grid_manifest(grid))
     return folder
+
+
+def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[str]:
+    """Copy into ``root`` the finished pretrained models of another results directory that this grid can use.
+
+    A pretraining key names its offline settings exactly (:meth:`RunConfig.pretrain_key`), so a finished
+    ``source/pretrained/<key>`` with one of this grid's keys is the offline phase those runs would train; copying it
+    (not linking: each results directory stays self-contained) lets them start from it. Keys this grid already has
+    are left alone; unfinished source folders are not copied.
+
+    :param root: this grid's results directory (claimed)
+    :param grid: the grid
+    :param source: the other results directory
+    :return: the keys copied
+    :raises ResultsDirError: if ``source`` is not a results directory, or holds none of this grid's keys
+    """
+    source = Path(source)
+    if not (source / "grid.json").is_file():
+        raise ResultsDirError(f"--pretrained-from {str(source)!r} is not a results directory (no grid.json there)")
+    keys = list(grid.pretrain_groups())
+    usable = [key for key in keys if is_done(pretrain_dir(source, key), key) and
+              (pretrain_dir(source, key) / "model.zip").is_file()]  # fmt: skip
+    if not usable:
+        raise ResultsDirError(
+            f"--pretrained-from {str(source)!r} holds no finished pretrained model with one of this grid's "
+            f"{len(keys)} pretraining keys: its offline settings differ (python -m sb3_cfp.experiments show lists "
+            "the keys)"
+        )
+    copied = []
+    for key in usable:
+        target = pretrain_dir(root, key)
+        if target.exists():
+            continue
+        tmp = target.with_name(f".{key}.tmp-{os.getpid()}")
+        shutil.copytree(pretrain_dir(source, key), tmp, ignore=shutil.ignore_patterns("checkpoints", ".*"))
+        os.replace(tmp, target)
+        copied.append(key)
+    return copied
 
 
 @contextlib.contextmanager
