@@ -189,12 +189,12 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     """
     from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta, write_json
     from sb3_cfp.experiments.grid import RunConfig
-    from sb3_cfp.experiments.store import StatusFile, is_done
+    from sb3_cfp.experiments.store import StatusFile, has_pretrained_model
 
     config = RunConfig.from_dict(job["config"])
     folder = Path(job["dir"])
     key_hash = config.pretrain_key
-    if is_done(folder, key_hash) and (folder / "model.zip").is_file():
+    if has_pretrained_model(folder, key_hash):
         return {"skipped": True}
     folder.mkdir(parents=True, exist_ok=True)
     status = StatusFile(

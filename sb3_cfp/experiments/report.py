@@ -909,10 +909,9 @@ def run_field(run: RunRecord, field: str) -> float:
     :param field: ``offline``, ``start``, ``online``, ``offline_return``, ``online_return`` or ``online@<steps>``
     :raises ValueError: for an unknown field, or a step the run has no evaluation at
     """
+    check_field(field)
     if field.startswith("online@"):
         steps = field.removeprefix("online@")
-        if not steps.isdigit():
-            raise ValueError(f"field {field!r}: expected online@<online env steps>, e.g. online@10000")
         points = dict(run.curve)
         if int(steps) not in points:
             raise ValueError(
@@ -920,9 +919,21 @@ def run_field(run: RunRecord, field: str) -> float:
                 f"{steps} (it has {sorted(points)})"
             )
         return points[int(steps)]
-    if field not in COMPARE_FIELDS:
-        raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
     return float(getattr(run, field))
+
+
+def check_field(field: str) -> str:
+    """A :data:`COMPARE_FIELDS` name, checked.
+
+    :param field: the name
+    :raises ValueError: for an unknown field, or ``online@`` without a number of steps
+    """
+    if field.startswith("online@"):
+        if not field.removeprefix("online@").isdigit():
+            raise ValueError(f"field {field!r}: expected online@<online env steps>, e.g. online@10000")
+    elif field not in COMPARE_FIELDS:
+        raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
+    return field
 
 
 def paired_interval(a: np.ndarray, b: np.ndarray, reps: int, seed: int) -> tuple[float, list[float]]:
@@ -967,9 +978,7 @@ def compare_results(
     :return: per (method, task): the seeds, both numbers per seed, their means with CIs and the paired difference
     :raises ValueError: for an unknown field, or when the grids share no (method, task, seed)
     """
-    for field in (field_a, field_b):
-        if field not in COMPARE_FIELDS and not field.startswith("online@"):
-            raise ValueError(f"unknown field {field!r}; choose from {COMPARE_FIELDS}")
+    check_field(field_a), check_field(field_b)
     a, b = load_results(a_dir), load_results(b_dir)
     rows = []
     for method in a.methods():

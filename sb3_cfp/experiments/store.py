@@ -152,8 +152,7 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
     if not (source / "grid.json").is_file():
         raise ResultsDirError(f"--pretrained-from {str(source)!r} is not a results directory (no grid.json there)")
     keys = list(grid.pretrain_groups())
-    usable = [key for key in keys if is_done(pretrain_dir(source, key), key) and
-              (pretrain_dir(source, key) / "model.zip").is_file()]  # fmt: skip
+    usable = [key for key in keys if has_pretrained_model(pretrain_dir(source, key), key)]
     if not usable:
         raise ResultsDirError(
             f"--pretrained-from {str(source)!r} holds no finished pretrained model with one of this grid's "
@@ -209,6 +208,15 @@ def read_status(folder: str | Path) -> dict[str, Any] | None:
         if path.is_file():
             return read_json(path)
     return None
+
+
+def has_pretrained_model(folder: str | Path, key: str) -> bool:
+    """Whether ``folder`` holds the finished offline phase of pretraining key ``key`` (status done, ``model.zip``).
+
+    :param folder: a ``pretrained/<key>`` folder
+    :param key: the pretraining key
+    """
+    return is_done(folder, key) and (Path(folder) / "model.zip").is_file()
 
 
 def is_done(folder: str | Path, config_hash: str) -> bool:
