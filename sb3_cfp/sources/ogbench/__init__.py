@@ -5,5 +5,7 @@
   registration;
 - :mod:`~sb3_cfp.sources.ogbench.load`: :func:`~sb3_cfp.sources.ogbench.load.load_ogbench` (official or generated
   files -> :class:`~sb3_cfp.datasets.OfflineDataset`);
-- :mod:`~sb3_cfp.sources.ogbench.generate`: the seeded 'play' data generator.
+- :mod:`~sb3_cfp.sources.ogbench.generate`: the seeded 'play' data generator;
+- :mod:`~sb3_cfp.sources.ogbench.demos`: task-directed cube demonstrations (a noisy scripted oracle aimed at one
+  singletask's goal; synthetic data for CPU-scale experiments).
 """

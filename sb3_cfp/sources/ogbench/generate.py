@@ -426,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--out", dest="out_dir", default=None, help=f"output dir (default: {DATA_DIR.describe()})")
     gen.add_argument("--overwrite", action="store_true", help="replace existing files")
     gen.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    from sb3_cfp.sources.ogbench import demos
+
+    demos.add_parser(sub)
     return parser
 
 
@@ -437,7 +440,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     options = vars(parser.parse_args(argv))
-    options.pop("command")  # the parser's destinations are generate_play_dataset's parameter names
+    command = options.pop("command")  # the parser's destinations are the generators' parameter names
+    if command == "demos":
+        from sb3_cfp.sources.ogbench import demos
+
+        try:
+            print(demos.run_cli(options))
+        except (ValueError, FileExistsError) as exc:
+            parser.error(str(exc))
+        return 0
     try:
         result = generate_play_dataset(**options)
     except (ValueError, FileExistsError) as exc:
