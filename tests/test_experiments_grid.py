@@ -195,6 +195,19 @@ def test_show_lists_runs_and_shared_offline_phases(tmp_path: Path, capsys) -> No
     assert "unknown algorithm 'nope'" in capsys.readouterr().err
 
 
+def test_show_into_a_closed_pipe_ends_quietly() -> None:
+    import subprocess
+    import sys
+
+    # The paper grid's listing (about 110 kB) is larger than a pipe's buffer, so the writer meets the closed pipe.
+    show = f"{sys.executable} -m sb3_cfp.experiments show {PRESETS / 'paper_main.yml'}"
+    cmd = f"{show} | head -n 1; exit ${{PIPESTATUS[0]}}"
+    proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.stdout.startswith("paper_main: 1120 runs")
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr
+    assert proc.returncode == 141
+
+
 def test_free_cores_is_within_the_affinity_mask() -> None:
     import os
 

@@ -141,5 +141,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+def run_cli(argv: Sequence[str] | None = None) -> int:
+    """:func:`main`, but a reader that closes stdout early (``... show GRID | head``) ends the command quietly with
+    status 141 (128 + SIGPIPE, what a Unix tool returns there) instead of a traceback.
+
+    :param argv: arguments (default: ``sys.argv[1:]``)
+    """
+    try:
+        status = main(argv)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        import os
+
+        # Python would flush stdout again at exit and fail once more; point it at /dev/null first.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    return status
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli())
