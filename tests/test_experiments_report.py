@@ -18,20 +18,23 @@ TASKS = [f"cube-double-play-singletask-task{i}-v0" for i in (1, 2, 3)]
 STEPS = [0, 100, 200]
 
 
-def fake_results(root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = ()) -> dict:
-    """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id."""
+def fake_results(
+    root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = (), steps: list[int] = STEPS
+) -> dict:
+    """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id.
+    ``steps``: the online steps of the evaluations (``[0, 1]``: an offline-only control)."""
     grid = load_grid({"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds})
     claim(root, grid)
     truth = {}
     for run in grid.runs:
         if run.run_id in skip:
             continue
-        rates = rng.integers(0, 11, size=1 + len(STEPS) + (run.paradigm == "cfp")) / 10
-        phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(STEPS) - 1)
-        steps = [0] * (len(phases) - len(STEPS) + 1) + STEPS[1:]
+        rates = rng.integers(0, 11, size=1 + len(steps) + (run.paradigm == "cfp")) / 10
+        phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(steps) - 1)
+        at = [0] * (len(phases) - len(steps) + 1) + steps[1:]
         evaluations = [
             {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": float(-100 * (1 - r))}
-            for p, s, r in zip(phases, steps, rates)
+            for p, s, r in zip(phases, at, rates)
         ]
         folder = run_dir(root, run)
         folder.mkdir(parents=True)
@@ -156,6 +159,21 @@ def test_a_damaged_record_is_listed_not_fatal(tmp_path: Path) -> None:
     (tmp_path / "res" / "runs" / damaged / "evaluations.json").write_text("{")
     results = load_results(tmp_path / "res")
     assert len(results.runs) == 11 and "unreadable evaluations.json: JSONDecodeError" in results.missing[damaged]
+
+
+def test_an_offline_only_control_has_no_fine_tuning_columns(tmp_path: Path) -> None:
+    fake_results(tmp_path / "control", [0, 1, 2], np.random.default_rng(3), steps=[0, 1])
+    write_report(tmp_path / "control", tmp_path / "rc", reps=100)
+    lines = [line for line in (tmp_path / "rc" / "report.md").read_text().splitlines() if line.startswith("| cube")]
+    phase_rows = [line for line in lines if "| 3 |" in line]  # the phase table: task | method | seeds | ...
+    assert len(phase_rows) == 6 and all(line.endswith("| – (no online phase) | – | – |") for line in phase_rows)
+    assert not any("*" in line for line in phase_rows)
+    task_rows = [line for line in lines if line not in phase_rows and "→" not in line]  # the per-task table
+    assert len(task_rows) == 3 and all(line.count("(offline only)") == 2 for line in task_rows)
+    fake_results(tmp_path / "study", [0, 1, 2], np.random.default_rng(3))
+    write_report(tmp_path / "study", tmp_path / "rs", reps=100)
+    study = (tmp_path / "rs" / "report.md").read_text()
+    assert "(no online phase)" not in study and "(offline only)" not in study
 
 
 def test_compare_pairs_the_seeds_two_grids_share(tmp_path: Path) -> None:

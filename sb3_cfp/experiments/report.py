@@ -516,13 +516,29 @@ def _pct(value: float) -> str:
     return f"{100 * value:.1f}"
 
 
-def _cell(entry: dict[str, Any], latex: bool = False) -> str:
+OFFLINE_ONLY_STEPS = 1
+"""A method whose runs end at this many online steps or fewer had no online phase worth the name (a control grid
+that spends its updates offline: a run needs one online step); its fine-tuning columns are left empty."""
+
+
+def has_online_phase(report: dict[str, Any], task: str, method: str) -> bool:
+    """Whether ``method``'s runs on ``task`` went past :data:`OFFLINE_ONLY_STEPS` online steps.
+
+    :param report: the result of :func:`analyse`
+    :param task: the task
+    :param method: the method
+    """
+    steps = report["curves"].get(task, {}).get(method, {}).get("steps", [])
+    return bool(steps) and steps[-1] > OFFLINE_ONLY_STEPS
+
+
+def _cell(entry: dict[str, Any], latex: bool = False, online: bool = True) -> str:
     off, on = entry["offline"], entry["online"]
     if latex:
         fmt = lambda s: f"{_pct(s['mean'])}\\,{{\\scriptsize[{_pct(s['ci'][0])}, {_pct(s['ci'][1])}]}}"  # noqa: E731
-        return f"{fmt(off)} $\\rightarrow$ {fmt(on)}"
+        return f"{fmt(off)} $\\rightarrow$ {fmt(on)}" if online else f"{fmt(off)} (offline only)"
     fmt = lambda s: f"{_pct(s['mean'])} [{_pct(s['ci'][0])}, {_pct(s['ci'][1])}]"  # noqa: E731
-    return f"{fmt(off)} → {fmt(on)}"
+    return f"{fmt(off)} → {fmt(on)}" if online else f"{fmt(off)} (offline only)"
 
 
 def significance(cfp: dict[str, Any], o2o: dict[str, Any]) -> str:
@@ -558,9 +574,10 @@ def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
             if entry is None:
                 cells.append("--")
                 continue
-            text = _cell(entry, latex)
+            online = has_online_phase(report, task, method)
+            text = _cell(entry, latex, online)
             mark = ""
-            if method in pairs and pairs[method] in report["per_task"][task]:
+            if online and method in pairs and pairs[method] in report["per_task"][task]:
                 mark = significance(entry, report["per_task"][task][pairs[method]])
             if latex:
                 text = f"\\textbf{{{text}}}" if mark == "better" else f"\\textit{{{text}}}" if mark == "worse" else text
@@ -586,7 +603,8 @@ def phase_table(report: dict[str, Any]) -> str:
     """Per task and method: success (%) after the offline phase, after the warm-up (CFP), after fine-tuning, the
     paired gain of fine-tuning, and the difference to the O2O sibling; means over seeds with 95% CIs (markdown).
 
-    A gain or difference is marked ``*`` when its CI excludes zero.
+    A gain or difference is marked ``*`` when its CI excludes zero. A method without an online phase
+    (:func:`has_online_phase`) gets ``–`` in the three fine-tuning columns.
 
     :param report: the result of :func:`analyse`
     """
@@ -618,6 +636,7 @@ def phase_table(report: dict[str, Any]) -> str:
                 continue
             cfp = registry.entry(method.partition(" ")[0]).paradigm == "cfp"
             difference = report.get("differences", {}).get(task, {}).get(method)
+            online = has_online_phase(report, task, method)
             rows.append(
                 [
                     task,
@@ -625,9 +644,9 @@ def phase_table(report: dict[str, Any]) -> str:
                     str(len(entry["seeds"])),
                     fmt(entry["offline"]),
                     fmt(entry["start"]) if cfp else "–",
-                    fmt(entry["online"]),
-                    fmt(entry["gain"], signed=True),
-                    fmt(difference["online"], signed=True) if difference else "–",
+                    fmt(entry["online"]) if online else "– (no online phase)",
+                    fmt(entry["gain"], signed=True) if online else "–",
+                    fmt(difference["online"], signed=True) if difference and online else "–",
                 ]
             )
     return _markdown(header, rows)
@@ -1107,7 +1126,8 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         "",
         "Success in %, mean over seeds [95% bootstrap CI]. The gain is each seed's own difference (paired); "
         '"final − O2O sibling" compares the final success of independent runs at the same online steps. `*`: the '
-        "CI excludes 0.",
+        "CI excludes 0. A method whose runs stop after one online step (a control that trains offline only) has no "
+        "fine-tuning columns.",
         "",
         phase_table(report),
         "Mean episode return, after offline pretraining → after online fine-tuning:",
