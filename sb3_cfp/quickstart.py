@@ -2,8 +2,9 @@
 
 ``python -m sb3_cfp.quickstart`` (what ``bash scripts/quickstart.sh`` runs):
 
-1. makes the offline data if they are absent (the default, ``--preset lift``: 50 scripted demonstrations of
-   robomimic's Lift task on robosuite, synthetic and labelled so, never MH);
+1. makes the offline data if they are absent (the default, ``--preset cube``: 100 task-directed demonstrations of
+   OGBench Cube Double task 1 by the scripted oracle of the ogbench wheel, noise 0.1, synthetic and labelled so;
+   ``--preset lift``: 50 scripted demonstrations of robomimic's Lift task on robosuite, never MH);
 2. trains FQL (conventional O2O: actor and critic offline) and FQL_CFP (Critic-Free Pretraining: the BC flow
    actor offline, then a fresh critic with a short warm-up) on the same data, with the same budget and seed, in
    two worker processes of one thread each (one per core);
@@ -14,11 +15,11 @@
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
    fine-tuning raised the success rate beyond the 95% intervals.
 
-It is a demonstration sized for a 2-core CPU (about 25 minutes, most of it robosuite steps, the evaluation
-episodes included), not a reproduction of the paper's numbers (those need the 1M + 1M-step runs of
-``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured study behind these settings. Each worker uses
-one thread whatever the machine, so a busy core slows the job down proportionally instead of by 10x (two
-multi-threaded torch processes on two cores slow each other 10-40x).
+It is a demonstration sized for a 2-core CPU (about 15 minutes for ``cube``, the evaluation episodes included;
+25-40 minutes for ``lift``, most of it robosuite steps), not a reproduction of the paper's numbers (those need the
+1M + 1M-step runs of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured studies behind these
+settings. Each worker uses one thread whatever the machine, so a busy core slows the job down proportionally
+instead of by 10x (two multi-threaded torch processes on two cores slow each other 10-40x).
 """
 
 from __future__ import annotations
@@ -39,13 +40,17 @@ from sb3_cfp.common.stats import wilson_interval
 ARMS: tuple[str, ...] = ("fql", "fql_cfp")
 """The two algorithms compared: FQL (conventional O2O) and FQL_CFP."""
 
+SOURCES: tuple[str, ...] = ("robomimic-scripted", "ogbench-demos", "ogbench")
+"""Where the offline data come from (see :class:`Preset`)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Preset:
     """A task with its data and budget.
 
     :param env: the env id
-    :param source: how the data are made: ``robomimic-scripted`` (scripted demos) or ``ogbench`` (play data)
+    :param source: how the data are made: ``robomimic-scripted`` (scripted demos), ``ogbench-demos``
+        (task-directed OGBench cube demos, :mod:`sb3_cfp.sources.ogbench.demos`) or ``ogbench`` (play data)
     :param episodes: episodes (demos) to generate
     :param alpha: FQL's distillation weight
     :param net_arch: hidden widths of every network
@@ -55,6 +60,8 @@ class Preset:
     :param online_steps: online env steps
     :param eval_every: online env steps between evaluations
     :param eval_episodes: episodes per evaluation
+    :param env_kwargs: arguments of the env (e.g. its time limit)
+    :param noise: oracle noise of ``ogbench-demos`` data
     """
 
     env: str
@@ -68,6 +75,8 @@ class Preset:
     online_steps: int
     eval_every: int
     eval_episodes: int
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    noise: float = 0.1
 
 
 PRESETS: dict[str, Preset] = {
@@ -84,8 +93,26 @@ PRESETS: dict[str, Preset] = {
         eval_every=10_000,
         eval_episodes=50,
     ),
+    "cube": Preset(
+        env="cube-double-play-singletask-task1-v0",
+        source="ogbench-demos",
+        episodes=100,
+        alpha=300.0,
+        net_arch=(128, 128),
+        batch_size=128,
+        offline_steps=5_000,
+        warmup_steps=2_000,
+        online_steps=10_000,
+        eval_every=5_000,
+        eval_episodes=50,
+        env_kwargs={"max_episode_steps": 200},
+        noise=0.1,
+    ),
 }
-"""The job's settings, chosen by measurement (``docs/results.md``)."""
+"""The job's settings, chosen by measurement (``docs/results.md``: the Cube Double and Lift studies)."""
+
+DEFAULT_PRESET = "cube"
+"""What ``bash scripts/quickstart.sh`` runs: the cheaper simulator (4 ms a step against robosuite's 20-26 ms)."""
 
 
 def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -103,6 +130,21 @@ def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
             print(f"[data] {result.written} demos ({result.successes}/{result.attempted} scripted successes) in "
                   f"{result.seconds:.0f} s")  # fmt: skip
         return str(path), {}
+    if args.source == "ogbench-demos":
+        from sb3_cfp.sources.ogbench.demos import generate_task_demos
+        from sb3_cfp.sources.ogbench.load import count_shards
+
+        folder = data_dir / f"{args.env}-demos{args.episodes}-noise{args.noise:g}-seed{args.seed}"
+        try:
+            count_shards(args.env, dataset_dir=folder)
+            print(f"[data] using the demonstrations in {folder}")
+        except FileNotFoundError:
+            print(f"[data] generating {args.episodes} task-directed demos of {args.env} into {folder} (synthetic, "
+                  f"oracle noise {args.noise:g})")  # fmt: skip
+            result = generate_task_demos(args.env, folder, args.episodes, noise=args.noise, seed=args.seed)
+            print(f"[data] {result.num_train_successes}/{result.num_train_episodes} demos solved the task, "
+                  f"{result.num_rows} rows in {result.seconds:.0f} s")  # fmt: skip
+        return args.env, {"dataset_dir": str(folder)}
     if args.source == "ogbench":
         from sb3_cfp.sources.ogbench.facts import domain_of
         from sb3_cfp.sources.ogbench.generate import generate_play_dataset
@@ -115,7 +157,7 @@ def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
             print(f"[data] generating {args.episodes} {domain_of(args.env)} play episodes into {data_dir}")
             generate_play_dataset(domain_of(args.env), out_dir=data_dir, num_episodes=args.episodes, seed=args.seed)
         return args.env, {"dataset_dir": str(data_dir)}
-    raise ValueError(f"unknown data source {args.source!r}; expected 'robomimic-scripted' or 'ogbench'")
+    raise ValueError(f"unknown data source {args.source!r}; expected one of {SOURCES}")
 
 
 def build_model(algo: str, settings: dict[str, Any]) -> Any:
@@ -273,16 +315,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sb3_cfp.quickstart", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--preset", default="lift", choices=sorted(PRESETS), help="task, data and budget")
+    parser.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS), help="task, data and budget")
     parser.add_argument("--env", default=None, help="env id (default: the preset's)")
-    parser.add_argument("--source", default=None, choices=["robomimic-scripted", "ogbench"])
+    parser.add_argument("--source", default=None, choices=list(SOURCES))
     parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"))
     for name in ("episodes", "offline-steps", "warmup-steps", "online-steps", "eval-every", "eval-episodes",
                  "batch-size"):  # fmt: skip
         parser.add_argument(f"--{name}", type=int, default=None, help="default: the preset's")
     parser.add_argument("--alpha", type=float, default=None, help="default: the preset's")
     parser.add_argument("--net-arch", type=int, nargs="+", default=None, help="hidden widths (default: the preset's)")
-    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env arguments")
+    parser.add_argument("--noise", type=float, default=None, help="oracle noise of ogbench-demos (default: preset's)")
+    parser.add_argument("--env-kwargs", type=json.loads, default=None, help="JSON env arguments (default: preset's)")
     parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=["fql", "fql_cfp", "qcfql", "qcfql_cfp"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sequential", action="store_true", help="run the algorithms one after the other")

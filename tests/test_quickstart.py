@@ -44,3 +44,22 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
     assert trained.offline_updates == 6 and trained.warmup_updates == 2 and trained.phase == "online"
     for a, b in zip(initial.policy.actor_bc_flow.parameters(), trained.policy.actor_bc_flow.parameters()):
         assert a.shape == b.shape and not th.equal(a, b)
+
+
+def test_quickstart_makes_task_demos_once(tmp_path, capsys) -> None:
+    argv = [
+        "--preset", "cube", "--episodes", "1", "--offline-steps", "4", "--warmup-steps", "2", "--online-steps", "2",
+        "--eval-every", "2", "--eval-episodes", "1", "--net-arch", "16", "--batch-size", "8",
+        "--env-kwargs", '{"max_episode_steps": 5}', "--arms", "fql_cfp", "--data-dir", str(tmp_path / "data"),
+        "--out", str(tmp_path / "qs"),
+    ]  # fmt: skip
+    summary = main(argv)
+    folder = tmp_path / "data" / "cube-double-play-singletask-task1-v0-demos1-noise0.1-seed0"
+    meta = json.loads((folder / "demos.json").read_text())
+    assert meta["train_episodes"] == 1 and meta["noise"] == 0.1
+    assert "generating 1 task-directed demos" in capsys.readouterr().out
+    assert summary["fql_cfp"]["final"]["online_steps"] == 2
+    settings = json.loads((tmp_path / "qs" / "summary.json").read_text())["settings"]
+    assert settings["dataset_kwargs"] == {"dataset_dir": str(folder)} and settings["alpha"] == 300.0
+    main(argv)  # the second run reuses the data
+    assert "using the demonstrations in" in capsys.readouterr().out

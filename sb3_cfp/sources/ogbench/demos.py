@@ -9,7 +9,8 @@ episode starts from the task's own initial state distribution (ogbench's ``mode=
 goal to its goal, with temporally correlated noise (``noise`` scales the upstream per-axis noise; the play data use
 0.1). An episode ends when the oracle has finished its last plan (the arm then stands clear of the placed cube, so
 the goal state appears in the data and the loader's reward and mask see it) or at the time limit; failed attempts
-are kept, so the data are suboptimal, not filtered.
+are kept, so the data are suboptimal, not filtered. A task whose cubes must be placed in a particular order (a stack)
+is still attempted farthest cube first, so it may rarely be solved; ``demos.json`` counts the successes.
 
 Files carry the 'play' names (``<domain>-play-v0.npz`` / ``-val.npz``) in their own directory, so
 :func:`~sb3_cfp.sources.ogbench.load.load_ogbench` reads them unchanged (its ``dataset_dir``), and a ``demos.json``
