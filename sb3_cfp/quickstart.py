@@ -15,7 +15,7 @@
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
    fine-tuning raised the success rate beyond the 95% intervals.
 
-It is a demonstration sized for a 2-core CPU (about 15 minutes for ``cube``, the evaluation episodes included;
+It is a demonstration sized for a 2-core CPU (about 10 minutes for ``cube``, the evaluation episodes included;
 25-40 minutes for ``lift``, most of it robosuite steps), not a reproduction of the paper's numbers (those need the
 1M + 1M-step runs of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured studies behind these
 settings. Each worker uses one thread whatever the machine, so a busy core slows the job down proportionally
