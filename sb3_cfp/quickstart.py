@@ -112,7 +112,8 @@ PRESETS: dict[str, Preset] = {
 """The job's settings, chosen by measurement (``docs/results.md``: the Cube Double and Lift studies)."""
 
 DEFAULT_PRESET = "cube"
-"""What ``bash scripts/quickstart.sh`` runs: the cheaper simulator (4 ms a step against robosuite's 20-26 ms)."""
+"""What ``bash scripts/quickstart.sh`` runs: the cheaper simulator (3.2 ms a random-action step
+against robosuite Lift's 10.7 ms, measured side by side on one pinned core; see docs/results.md)."""
 
 
 def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
