@@ -27,6 +27,7 @@ from test_experiments import (
 )
 
 from sb3_cfp.experiments import load_grid, run_grid
+from sb3_cfp.experiments.report import write_report
 from sb3_cfp.experiments.store import read_json
 
 
@@ -283,6 +284,20 @@ def test_a_grid_starts_from_the_pretrained_models_of_another(ogbench_data_dir: P
     a = read_json(run_folders(tmp_path / "first")[0] / "evaluations.json")["evaluations"][0]
     b = read_json(out / "runs" / "fql_cfp" / TASK / "warmup_steps=0" / "seed3" / "evaluations.json")["evaluations"][0]
     assert a["returns"] == b["returns"]
+    # the copy names its source grid, the runs carry it, and the report counts that offline time apart
+    assert read_json(copied / "imported.json") == {"from_grid": first["name"]}
+    assert record["compute"]["offline"]["from_grid"] == first["name"]
+    report = write_report(out, tmp_path / "report", reps=50)
+    updates = read_json(source / "pretrain.json")["compute"]["offline"]["updates"]
+    assert len(report["compute"]["methods"]) == 2  # the two warm-up settings, one shared offline phase
+    for compute in [*report["compute"]["methods"].values(), report["compute"]["paradigms"]["cfp"]]:
+        assert compute["offline_phases"] == 0 and compute["offline_wall_s"] == 0.0
+        assert compute["imported_offline_phases"] == 1 and compute["imported_from"] == [first["name"]]
+        assert compute["imported_offline_updates"] == updates
+    assert f"1 offline phase(s) from `{first['name']}`" in (tmp_path / "report" / "report.md").read_text()
+    first_report = write_report(tmp_path / "first", tmp_path / "first_report", reps=50)
+    [compute] = first_report["compute"]["methods"].values()
+    assert compute["offline_phases"] == 1 and compute["imported_offline_phases"] == 0
     # errors: not a results directory; no shared key (other offline settings)
     assert main([*args, "--pretrained-from", str(tmp_path / "nowhere")]) != 0
     assert "not a results directory" in capsys.readouterr().err

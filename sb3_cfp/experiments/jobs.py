@@ -409,7 +409,7 @@ class _Run:
     def _start_model(self, env: Any, status: Any) -> None:
         """Resume from the newest checkpoint, else load the shared pretrained model, else pretrain here."""
         from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, load_model, read_meta
-        from sb3_cfp.experiments.store import read_json
+        from sb3_cfp.experiments.store import IMPORTED_FILE, read_json
 
         config = self.config
         checkpoint = latest_checkpoint(self.checkpoint_dir)
@@ -432,6 +432,8 @@ class _Run:
                 "shared_by": info.get("shared_by"),
                 "computed_in": f"pretrained/{config.pretrain_key}",
             }
+            if (folder / IMPORTED_FILE).is_file():  # copied in with --pretrained-from
+                self.records["compute"]["offline"]["from_grid"] = read_json(folder / IMPORTED_FILE)["from_grid"]
             _attach_csv_logger(self.model, self.folder, status.attempt)
         else:
             self.model = build_model(config, env)

@@ -483,24 +483,36 @@ def _improvement(results: Results, methods: Sequence[str], tasks: Sequence[str],
 
 
 def _compute(results: Results, methods: Sequence[str]) -> dict[str, Any]:
-    """Wall time and updates per method and per paradigm; a shared offline phase counts once in each total."""
+    """Wall time and updates per method and per paradigm; a shared offline phase counts once in each total.
+
+    Offline phases copied in from another grid (``run --pretrained-from``) are totalled apart, under
+    ``imported_offline_*``: that time was spent, and is reported, in the other grid.
+    """
 
     def totals(runs: Sequence[RunRecord]) -> dict[str, Any]:
         seen: set[str] = set()
         out = dict.fromkeys(("offline_wall_s", "offline_updates", "warmup_wall_s", "warmup_updates"), 0.0)
         out.update(online_wall_s=0.0, online_updates=0.0, evaluation_wall_s=0.0)
+        out.update(imported_offline_phases=0, imported_offline_wall_s=0.0, imported_offline_updates=0.0)
+        imported_from: set[str] = set()
         for run in runs:
             compute = run.compute
             offline = compute.get("offline", {})
             if offline.get("computed_in") == "this run" or run.pretrain_key not in seen:
                 seen.add(run.pretrain_key)
-                out["offline_wall_s"] += offline.get("wall_s", 0.0)
-                out["offline_updates"] += offline.get("updates", 0)
+                prefix = ""
+                if offline.get("from_grid"):
+                    imported_from.add(str(offline["from_grid"]))
+                    out["imported_offline_phases"] += 1
+                    prefix = "imported_"
+                out[f"{prefix}offline_wall_s"] += offline.get("wall_s", 0.0)
+                out[f"{prefix}offline_updates"] += offline.get("updates", 0)
             for phase in ("warmup", "online"):
                 out[f"{phase}_wall_s"] += compute.get(phase, {}).get("wall_s", 0.0)
                 out[f"{phase}_updates"] += compute.get(phase, {}).get("updates", 0)
             out["evaluation_wall_s"] += compute.get("evaluation", {}).get("wall_s", 0.0)
-        return {"runs": len(runs), "offline_phases": len(seen), **out}
+        phases = len(seen) - out["imported_offline_phases"]  # computed in this grid
+        return {"runs": len(runs), "offline_phases": phases, **out, "imported_from": sorted(imported_from)}
 
     per_method = {m: totals([r for r in results.runs if r.method == m]) for m in methods}
     per_paradigm = {
@@ -1179,7 +1191,22 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
     compute = report["compute"]
     rows = [row(_method_header(m), c) for m, c in compute["methods"].items()]
     rows += [row(f"all {p.upper()} runs", c) for p, c in compute["paradigms"].items()]
-    lines += [_markdown(header, rows), "## Figures", ""]
+    lines += [_markdown(header, rows)]
+    imported = [(m, c) for m, c in compute["methods"].items() if c.get("imported_offline_phases")]
+    if imported:
+        lines += [
+            "Offline phases copied from another grid (`run --pretrained-from`) are not in the table (neither their "
+            "count nor their time): they were computed, and are reported, there.",
+            "",
+            *(
+                f"- {_method_header(m)}: {c['imported_offline_phases']} offline phase(s) from "
+                f"{', '.join(f'`{g}`' for g in c['imported_from'])}, {c['imported_offline_wall_s']:.1f} s, "
+                f"{int(c['imported_offline_updates'])} updates"
+                for m, c in imported
+            ),
+            "",
+        ]
+    lines += ["## Figures", ""]
     for name, caption in figures.items():
         lines += [f"**{caption}**", "", f"![{caption}]({name})", ""]
     if report["missing_runs"]:

@@ -134,13 +134,18 @@ def claim(root: str | Path, grid: Grid) -> Path:
     return folder
 
 
+IMPORTED_FILE = "imported.json"
+"""Written into a pretrained folder copied from another grid: ``{"from_grid": <that grid's name>}``."""
+
+
 def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[str]:
     """Copy into ``root`` the finished pretrained models of another results directory that this grid can use.
 
     A pretraining key names its offline settings exactly (:meth:`RunConfig.pretrain_key`), so a finished
     ``source/pretrained/<key>`` with one of this grid's keys is the offline phase those runs would train; copying it
     (not linking: each results directory stays self-contained) lets them start from it. Keys this grid already has
-    are left alone; unfinished source folders are not copied.
+    are left alone; unfinished source folders are not copied. Each copy gets an ``imported.json`` naming the source
+    grid, which the runs starting from it carry into their compute record (``compute.offline.from_grid``).
 
     :param root: this grid's results directory (claimed)
     :param grid: the grid
@@ -159,6 +164,7 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
             f"{len(keys)} pretraining keys: its offline settings differ (python -m sb3_cfp.experiments show lists "
             "the keys)"
         )
+    origin = {"from_grid": str(read_json(source / "grid.json").get("name", source.name))}
     copied = []
     for key in usable:
         target = pretrain_dir(root, key)
@@ -166,6 +172,8 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
             continue
         tmp = target.with_name(f".{key}.tmp-{os.getpid()}")
         shutil.copytree(pretrain_dir(source, key), tmp, ignore=shutil.ignore_patterns("checkpoints", ".*"))
+        # the runs record where their offline phase was computed, so a report does not count its time twice
+        write_json(tmp / IMPORTED_FILE, origin)
         os.replace(tmp, target)
         copied.append(key)
     return copied
