@@ -279,12 +279,24 @@ def test_missing_files_give_generation_hint(ogbench_data_dir: Path, tmp_path: Pa
     assert len(ogb.load_ogbench(TASK2, dataset_dir=only_train)) == 400
     with pytest.raises(ogb.OGBenchFileNotFoundError, match="cube-double-play-v0-val.npz"):
         ogb.load_ogbench(TASK2, dataset_dir=only_train, split="val")
-    with pytest.raises(ogb.OGBenchFileNotFoundError, match="does-not-exist"):
+    with pytest.raises(ogb.OGBenchFileNotFoundError, match="does-not-exist") as info:
         ogb.load_ogbench(TASK2, dataset_dir=tmp_path / "does-not-exist")
+    assert "is relative" not in str(info.value)
     with pytest.raises(DatasetError, match="unknown OGBench singletask id"):
         ogb.load_ogbench("cube-double-play-v0", dataset_dir=ogbench_data_dir)
     with pytest.raises(DatasetError, match="split must be"):
         ogb.load_ogbench(TASK2, dataset_dir=ogbench_data_dir, split="test")
+
+
+def test_a_missing_relative_data_dir_names_the_working_directory(tmp_path: Path, monkeypatch) -> None:
+    """Grids name their data relative to the working directory; run from elsewhere, the error says from where."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ogb.OGBenchFileNotFoundError) as info:
+        ogb.load_ogbench(TASK2, dataset_dir="data/ogbench_demos/cube-double-task1")
+    message = str(info.value)
+    assert "'data/ogbench_demos/cube-double-task1/cube-double-play-v0.npz' is relative" in message
+    assert f"under the working directory {tmp_path}" in message
+    assert "python -m sb3_cfp.sources.ogbench generate" in message
 
 
 @pytest.mark.parametrize(

@@ -146,8 +146,18 @@ def test_missing_file_says_where_and_how(tmp_path: Path) -> None:
     msg = str(err.value)
     assert str(tmp_path / "square" / "mh" / "low_dim_v15.hdf5") in msg
     assert "amandlek/robomimic" in msg and "sb3_cfp.sources.robomimic" in msg
-    with pytest.raises(DatasetError, match="does not exist"):
+    with pytest.raises(DatasetError, match="does not exist") as err:
         load_dataset(str(tmp_path / "nope.hdf5"))
+    assert "is relative" not in str(err.value)
+
+
+def test_a_missing_relative_path_names_the_working_directory(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    for kwargs in ({"dataset_dir": "data"}, {}):
+        name = "lift-mh-low_dim" if kwargs else "data/robomimic_scripted/lift.hdf5"
+        with pytest.raises((DatasetError, FileNotFoundError)) as err:
+            load_dataset(name, **kwargs)
+        assert f"is relative: it was looked for under the working directory {tmp_path}" in str(err.value)
     with pytest.raises(DatasetError, match="not a robomimic dataset name"):
         rm.load_robomimic("lift-mh")
 

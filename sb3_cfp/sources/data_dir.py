@@ -30,3 +30,16 @@ class DataDirectory:
     def describe(self) -> str:
         """``$ENV_VAR or default``, for error messages and docs."""
         return f"${self.env_var} or {self.default}"
+
+
+def relative_path_note(path: str | os.PathLike[str]) -> str:
+    """For a missing-file message: where a relative ``path`` was looked for (empty for an absolute one).
+
+    Grid files and the quickstart name their data as ``data/...``, relative to the working directory, so the same
+    command run from another directory misses them; the message then says which directory that was.
+
+    :param path: the path that was not found
+    """
+    if Path(path).expanduser().is_absolute():
+        return ""
+    return f" ({os.fspath(path)!r} is relative: it was looked for under the working directory {os.getcwd()})"

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp.datasets.core import DatasetError, OfflineDataset, clip_actions, sparsify_rewards
+from sb3_cfp.sources.data_dir import relative_path_note
 from sb3_cfp.sources.ogbench.facts import (
     DATA_DIR,
     DOMAINS,
@@ -41,7 +42,8 @@ def _missing_file_error(path: Path, parsed: OGBenchId, split: str) -> OGBenchFil
     spec = parsed.spec
     target = path.parent
     return OGBenchFileNotFoundError(
-        f"OGBench {split} file missing: {path} (needed by {parsed.env_id!r}). Nothing is downloaded. Generate the "
+        f"OGBench {split} file missing: {path}{relative_path_note(path)} (needed by {parsed.env_id!r}). Nothing is "
+        "downloaded. Generate the "
         f"files with\n    python -m sb3_cfp.sources.ogbench generate --env {spec.name} --workers 2 --out {target}\n"
         f"or place the official {spec.train_file_name} and {spec.val_file_name} ({OFFICIAL_DATA_URL}/) in {target}. "
         f"The default directory is {DATA_DIR.describe()}; pass dataset_dir= to use another."

@@ -38,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_cfp.sources.data_dir import relative_path_note
 from sb3_cfp.sources.robomimic.facts import (
     DATASET_TYPES,
     DEFAULT_OBS_KEYS,
@@ -159,7 +160,7 @@ def read_env_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
 
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"robomimic dataset file {path!r} does not exist")
+        raise FileNotFoundError(f"robomimic dataset file {path!r} does not exist{relative_path_note(path)}")
     with h5py.File(path, "r") as f:
         if "data" not in f:
             raise ValueError(f"{path}: no 'data' group (top-level keys: {sorted(f.keys())}); not a robomimic file")

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp.datasets.core import DatasetError, OfflineDataset, clip_actions
+from sb3_cfp.sources.data_dir import relative_path_note
 from sb3_cfp.sources.robomimic.facts import (
     DATA_DIR,
     DEFAULT_OBS_KEYS,
@@ -52,7 +53,8 @@ def _missing_file_message(name: str, path: str) -> str:
     task, dataset_type = parse_robomimic_name(name)
     filename = dataset_file_name(dataset_type)
     return (
-        f"robomimic dataset {name!r} not found at {path!r}. Put the official file there (robomimic v1.5 datasets: "
+        f"robomimic dataset {name!r} not found at {path!r}{relative_path_note(path)}. Put the official file there "
+        "(robomimic v1.5 datasets: "
         f"HuggingFace Hub dataset 'amandlek/robomimic', file 'v1.5/{task}/{dataset_type}/{filename}'), or set "
         f"dataset_dir=... / ${DATA_DIR.env_var} to the directory holding '{task}/{dataset_type}/{filename}'. "
         f"Without network access, generate scripted demos (synthetic, not MH) with '{SCRIPTED_GENERATE_COMMAND}' "
@@ -158,7 +160,8 @@ def load_robomimic(
         path, official_name = os.path.expanduser(raw), None
         if not os.path.isfile(path):
             raise DatasetError(
-                f"robomimic dataset file {path!r} does not exist. Official files: HuggingFace Hub dataset "
+                f"robomimic dataset file {path!r} does not exist{relative_path_note(path)}. Official files: "
+                "HuggingFace Hub dataset "
                 "'amandlek/robomimic' (v1.5/<task>/<type>/low_dim_v15.hdf5); scripted demos (synthetic, not MH): "
                 f"'{SCRIPTED_GENERATE_COMMAND.replace('data/lift_scripted.hdf5', raw)}'"
             )
