@@ -307,3 +307,32 @@ def test_a_grid_starts_from_the_pretrained_models_of_another(ogbench_data_dir: P
                  "--pretrained-from", str(tmp_path / "first")]) != 0  # fmt: skip
     assert "holds no finished pretrained model" in capsys.readouterr().err
     assert not (tmp_path / "o" / "runs").exists()  # nothing ran
+
+
+@pytest.mark.parametrize("reuse", [True, False])
+def test_an_offline_curve_evaluates_inside_the_offline_phase_without_changing_it(
+    reuse: bool, ogbench_data_dir: Path, tmp_path: Path
+) -> None:
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[1], reuse_pretrained=reuse, algorithm_overrides={})
+    spec["overrides"]["offline_steps"] = 7  # points at 3 and 6 updates and at the end of the phase (7)
+    plain = run_grid(load_grid(spec), tmp_path / "plain", backend="serial", printer=None)
+    curved_spec = {**spec, "evaluation": {**spec["evaluation"], "offline_every": 3}}
+    curved = run_grid(load_grid(curved_spec), tmp_path / "curve", backend="serial", printer=None)
+    assert plain.done == curved.done == 1
+    [a], [b] = run_folders(tmp_path / "plain"), run_folders(tmp_path / "curve")
+    # evaluating inside the phase (isolated random streams) changes neither training nor the later evaluations
+    assert same_state(policy_state(a / "model.zip"), policy_state(b / "model.zip"))
+    ra, rb = read_json(a / "evaluations.json"), read_json(b / "evaluations.json")
+    assert [e["returns"] for e in ra["evaluations"]] == [e["returns"] for e in rb["evaluations"]]
+    folder = next((tmp_path / "curve" / "pretrained").iterdir()) if reuse else b
+    curve = read_json(folder / "offline_curve.json")
+    assert [p["offline_updates"] for p in curve["points"]] == [3, 6, 7]
+    assert curve["every"] == 3 and curve["episodes"] == 2
+    # the curve's last point is the evaluation after the offline phase: the run reuses it instead of rerunning it
+    last, offline = curve["points"][-1], rb["evaluations"][0]
+    assert offline["phase"] == "offline" and offline["returns"] == last["returns"]
+    assert offline["reused_from"] == (f"pretrained/{folder.name}" if reuse else "offline_curve")
+    # the three points are counted where they ran (the shared phase's compute, or the run's own)
+    counted = read_json(folder / "pretrain.json")["compute"] if reuse else rb["compute"]
+    assert counted["evaluation"]["count"] == (3 if reuse else 3 + 2)
+    assert rb["compute"]["evaluation"]["count"] == ra["compute"]["evaluation"]["count"] + (-1 if reuse else 2)

@@ -93,6 +93,10 @@ DEFAULT_EVALUATION: dict[str, Any] = {"episodes": 50, "every": 100_000, "seed": 
 """The paper's protocol as the references run it: 50 episodes every 100k online steps (scaled by ``budget.steps``);
 episode ``i`` of run seed ``s`` resets its env with seed ``evaluation.seed + 1000 * s + i`` at every evaluation."""
 
+OPTIONAL_EVALUATION: tuple[str, ...] = ("offline_every",)
+"""Evaluation keys without a default (absent: not part of the config hash). ``offline_every``: also evaluate every
+this many offline updates during the offline phase (scaled by ``budget.steps``): the offline learning curve."""
+
 
 class GridError(ValueError):
     """A grid file that cannot be run, with a message naming the problem."""
@@ -470,14 +474,17 @@ def _evaluation(value: Any, budget: Budget) -> dict[str, Any]:
     value = {} if value is None else value
     if not isinstance(value, Mapping):
         raise GridError(f"evaluation must be a mapping with episodes, every, seed; got {value!r}")
-    unknown = set(value) - set(DEFAULT_EVALUATION)
+    known = (*DEFAULT_EVALUATION, *OPTIONAL_EVALUATION)
+    unknown = set(value) - set(known)
     if unknown:
-        raise GridError(f"unknown evaluation keys {sorted(unknown)}; expected {sorted(DEFAULT_EVALUATION)}")
+        raise GridError(f"unknown evaluation keys {sorted(unknown)}; expected {sorted(known)}")
     result = {**DEFAULT_EVALUATION, **value}
-    for key, low in (("episodes", 1), ("every", 1), ("seed", 0)):
-        if isinstance(result[key], bool) or not isinstance(result[key], int) or result[key] < low:
+    for key, low in (("episodes", 1), ("every", 1), ("seed", 0), ("offline_every", 1)):
+        if key in result and (isinstance(result[key], bool) or not isinstance(result[key], int) or result[key] < low):
             raise GridError(f"evaluation.{key} must be an integer >= {low}, got {result[key]!r}")
-    result["every"] = budget.scale_steps(result["every"])
+    for key in ("every", "offline_every"):
+        if key in result:
+            result[key] = budget.scale_steps(result[key])
     return result
 
 

@@ -35,6 +35,7 @@ SINGLE_THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREA
 """Set for every worker: each run is one process with one torch thread and one BLAS thread."""
 
 EVALUATIONS_FORMAT = "sb3_cfp.experiments/evaluations/1"
+OFFLINE_CURVE_FORMAT = "sb3_cfp.experiments/offline_curve/1"
 
 
 def single_threaded() -> None:
@@ -149,16 +150,26 @@ def _save_model(model: Any, path: Path) -> None:
     model.save(path)  # atomic (a temporary file renamed into place)
 
 
-def run_phase_in_slices(model: Any, phase: str, checkpoint_dir: Path, every: int, records: dict[str, Any]) -> None:
+def run_phase_in_slices(
+    model: Any,
+    phase: str,
+    checkpoint_dir: Path,
+    every: int,
+    records: dict[str, Any],
+    curve: OfflineCurve | None = None,
+) -> None:
     """Run what remains of ``phase`` ('offline' or 'warmup') in slices of ``every`` updates, with a checkpoint
     after each slice that leaves the phase unfinished; add the wall time and update count to
-    ``records["compute"][phase]``.
+    ``records["compute"][phase]``. With ``curve`` (offline phase only) the slices also end at every multiple of
+    ``curve.every`` updates, where the policy is evaluated (:class:`OfflineCurve`); the curve travels in the
+    checkpoints' records, so a resumed phase keeps its earlier points.
 
     :param model: the model (in ``phase``, or past it: then nothing runs)
     :param phase: 'offline' (:meth:`pretrain`) or 'warmup' (:meth:`reset_critic_and_warmup`)
     :param checkpoint_dir: where the checkpoints go
     :param every: updates between checkpoints
     :param records: the job's records (stored in each checkpoint)
+    :param curve: the offline learning curve to extend (None: no evaluation inside the phase)
     """
     from sb3_cfp.experiments.checkpoints import save_checkpoint
 
@@ -168,17 +179,136 @@ def run_phase_in_slices(model: Any, phase: str, checkpoint_dir: Path, every: int
         step, counter = model.reset_critic_and_warmup, "warmup_updates"
     else:
         raise ValueError(f"phase must be 'offline' or 'warmup', not {phase!r}")
+    if curve is not None and phase != "offline":
+        raise ValueError("an offline learning curve is evaluated in the offline phase only")
     compute = records["compute"].setdefault(phase, {"wall_s": 0.0, "updates": 0})
     if model.phase == phase:
         model.ensure_offline_data()  # loading the dataset is not compute of the phase
     while model.phase == phase:
+        done = int(getattr(model, counter))
+        slice_updates = every - done % every
+        if curve is not None:
+            slice_updates = min(slice_updates, curve.every - done % curve.every)
         start = time.perf_counter()
-        step(steps=every - getattr(model, counter) % every)
+        step(steps=slice_updates)
         compute["wall_s"] += time.perf_counter() - start
-        compute["updates"] = int(getattr(model, counter))
-        if model.phase == phase:
+        done = compute["updates"] = int(getattr(model, counter))
+        if curve is not None and (done % curve.every == 0 or model.phase != phase):
+            curve.evaluate(model, records)
+        if model.phase == phase and done % every == 0:
             save_checkpoint(model, checkpoint_dir, extra=records)
     compute["updates"] = int(getattr(model, counter))
+
+
+class OfflineCurve:
+    """The offline learning curve: the paper's evaluation protocol every ``every`` offline updates and at the end of
+    the offline phase, appended to ``records["offline_curve"]`` (and written to ``path`` after each point).
+
+    Each evaluation runs inside :func:`~sb3_cfp.common.checkpoints.isolated_rng`, so the offline phase trains
+    exactly as it does without the curve (tested). Points are keyed by the update count; a point already in the
+    records (a resumed phase) is not evaluated again.
+
+    :param evaluator: an :class:`~sb3_cfp.experiments.evaluation.Evaluator`
+    :param every: offline updates between points
+    :param path: a JSON file that holds the curve (None: the records only)
+    """
+
+    def __init__(self, evaluator: Any, every: int, path: Path | None = None) -> None:
+        self.evaluator = evaluator
+        self.every = int(every)
+        self.path = path
+
+    def evaluate(self, model: Any, records: dict[str, Any]) -> None:
+        """Evaluate ``model`` now (unless this update count already has a point) and record the point.
+
+        :param model: the model in (or at the end of) its offline phase
+        :param records: the job's records
+        """
+        from sb3_cfp.experiments.checkpoints import write_json
+
+        points = records.setdefault("offline_curve", [])
+        updates = int(model.offline_updates)
+        if any(p["offline_updates"] == updates for p in points):
+            return
+        result = self.evaluator.evaluate(model)
+        points.append(evaluation_entry(model, "offline", result))
+        _count_evaluation(records, result)
+        if self.path is not None:
+            write_json(
+                self.path,
+                {"format": OFFLINE_CURVE_FORMAT, "every": self.every, "episodes": self.evaluator.episodes,
+                 "episode_seed": self.evaluator.seed, "points": points},
+            )  # fmt: skip
+
+
+def evaluation_entry(model: Any, phase: str, result: dict[str, Any]) -> dict[str, Any]:
+    """One evaluation as the records hold it: where in training it ran and the evaluator's result.
+
+    :param model: the evaluated model
+    :param phase: the phase that has just run ('offline', 'warmup' or 'online')
+    :param result: :meth:`~sb3_cfp.experiments.evaluation.Evaluator.evaluate`'s result
+    """
+    return {
+        "phase": phase,
+        "online_steps": int(model.num_timesteps),
+        "offline_updates": int(model.offline_updates),
+        "warmup_updates": int(model.warmup_updates),
+        **{k: v for k, v in result.items() if k != "wall_s"},
+        "eval_wall_s": result["wall_s"],
+    }
+
+
+def _count_evaluation(records: dict[str, Any], result: dict[str, Any]) -> None:
+    compute = records["compute"].setdefault("evaluation", {"wall_s": 0.0, "count": 0})
+    compute["wall_s"] += result["wall_s"]
+    compute["count"] += 1
+
+
+def episode_seed(config: Any) -> int:
+    """Seed of evaluation episode 0 of a run (episode ``i``: ``+ i``): ``evaluation.seed + 1000 * seed``.
+
+    :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
+    """
+    return int(config.evaluation["seed"]) + 1000 * int(config.seed)
+
+
+def offline_evaluation_path(pretrained_dir: Path, config: Any) -> Path:
+    """Where the evaluation after the offline phase of a shared pretrained model is kept (see the module docstring).
+
+    :param pretrained_dir: ``pretrained/<key>``
+    :param config: a run of that key (its protocol: episodes and episode seed)
+    """
+    return Path(pretrained_dir) / f"offline_evaluation_e{config.evaluation['episodes']}_s{episode_seed(config)}.json"
+
+
+def share_offline_evaluation(pretrained_dir: Path, config: Any, entry: dict[str, Any]) -> None:
+    """Write the evaluation after the offline phase of ``pretrained_dir/model.zip`` for every run of its key.
+
+    :param pretrained_dir: ``pretrained/<key>``
+    :param config: the run that evaluated it
+    :param entry: its :func:`evaluation_entry`
+    """
+    from sb3_cfp.experiments.checkpoints import write_json
+
+    path = offline_evaluation_path(pretrained_dir, config)
+    model_hash = _file_sha256(Path(pretrained_dir) / "model.zip")
+    write_json(path, {"model_sha256": model_hash, "run_id": config.run_id, "evaluation": entry})
+
+
+def offline_curve_for(config: Any, folder: Path) -> OfflineCurve | None:
+    """The run's :class:`OfflineCurve` (None unless its grid sets ``evaluation.offline_every``), written to
+    ``folder / "offline_curve.json"``.
+
+    :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
+    :param folder: the job's folder
+    """
+    from sb3_cfp.experiments.evaluation import Evaluator
+
+    every = config.evaluation.get("offline_every")
+    if every is None:
+        return None
+    evaluator = Evaluator(config.env_id, config.env_kwargs, config.evaluation["episodes"], episode_seed(config))
+    return OfflineCurve(evaluator, every, folder / "offline_curve.json")
 
 
 # ---------------------------------------------------------------------------------------------------- pretrain
@@ -216,8 +346,13 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         else:
             model = build_model(config, env)
         _attach_csv_logger(model, folder, status.attempt)
-        run_phase_in_slices(model, "offline", checkpoint_dir, config.checkpoint_every, records)
+        curve = offline_curve_for(config, folder)
+        run_phase_in_slices(model, "offline", checkpoint_dir, config.checkpoint_every, records, curve)
+        if curve is not None:
+            curve.evaluator.close()
         _save_model(model, folder / "model.zip")  # with the random state at the end of the offline phase
+        if curve is not None:  # its last point is the evaluation after the offline phase: shared with the runs
+            share_offline_evaluation(folder, config, records["offline_curve"][-1])
         write_json(folder / "compute.json", records["compute"])
         status.data["compute"] = records["compute"]
         status.finish()
@@ -310,7 +445,7 @@ class _Run:
     @property
     def eval_seed(self) -> int:
         """Seed of evaluation episode 0 of this run (episode i: + i)."""
-        return int(self.config.evaluation["seed"]) + 1000 * int(self.config.seed)
+        return episode_seed(self.config)
 
     # -------------------------------------------------------------------------------------------- records
     def evaluate(self, phase: str) -> None:
@@ -318,21 +453,10 @@ class _Run:
 
         :param phase: the phase that has just run ('offline', 'warmup' or 'online')
         """
-        model = self.model
-        result = self.evaluator.evaluate(model)
-        compute = self.records["compute"].setdefault("evaluation", {"wall_s": 0.0, "count": 0})
-        compute["wall_s"] += result["wall_s"]
-        compute["count"] += 1
+        result = self.evaluator.evaluate(self.model)
+        _count_evaluation(self.records, result)
         self._eval_wall += result["wall_s"]
-        entry = {
-            "phase": phase,
-            "online_steps": int(model.num_timesteps),
-            "offline_updates": int(model.offline_updates),
-            "warmup_updates": int(model.warmup_updates),
-            **{k: v for k, v in result.items() if k != "wall_s"},
-            "eval_wall_s": result["wall_s"],
-        }
-        self.records["evaluations"].append(entry)
+        self.records["evaluations"].append(evaluation_entry(self.model, phase, result))
         self._write_records()
 
     def reuse_evaluation(self, source: str, phase: str) -> None:
@@ -350,17 +474,21 @@ class _Run:
     def _shared_offline_evaluation(self) -> Path | None:
         """Where the evaluation after the offline phase of the shared pretrained model is kept (None without reuse)."""
         pretrained = self.job.get("pretrained_dir")
-        if pretrained is None:
-            return None
-        return Path(pretrained) / f"offline_evaluation_e{self.config.evaluation['episodes']}_s{self.eval_seed}.json"
+        return None if pretrained is None else offline_evaluation_path(Path(pretrained), self.config)
 
     def evaluate_offline(self) -> None:
         """The evaluation after the offline phase: reused from the shared pretrained model when another run with
-        the same protocol already ran it on the same ``model.zip`` (see the module docstring), else run and shared."""
-        from sb3_cfp.experiments.checkpoints import write_json
+        the same protocol already ran it on the same ``model.zip`` (see the module docstring), or from the last point
+        of this run's own offline curve, else run (and shared)."""
         from sb3_cfp.experiments.store import read_json
 
         path = self._shared_offline_evaluation()
+        curve = self.records.get("offline_curve") or [{}]
+        if path is None and curve[-1].get("offline_updates") == self.model.offline_updates:
+            # this run's own offline phase ended with a point of its curve: the same policy, the same protocol
+            self.records["evaluations"].append({**curve[-1], "eval_wall_s": 0.0, "reused_from": "offline_curve"})
+            self._write_records()
+            return
         if path is None or int(self.model.num_timesteps) != 0:
             self.evaluate("offline")
             return
@@ -373,8 +501,7 @@ class _Run:
                 self._write_records()
                 return
         self.evaluate("offline")
-        write_json(path, {"model_sha256": model_hash, "run_id": self.config.run_id,
-                          "evaluation": self.records["evaluations"][-1]})  # fmt: skip
+        share_offline_evaluation(path.parent, self.config, self.records["evaluations"][-1])
 
     def has_evaluation(self, phase: str) -> bool:
         """Whether the records hold an evaluation of ``phase``.
@@ -439,7 +566,12 @@ class _Run:
             self.model = build_model(config, env)
             _attach_csv_logger(self.model, self.folder, status.attempt)
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
-            run_phase_in_slices(self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records)
+            curve = offline_curve_for(config, self.folder)
+            run_phase_in_slices(
+                self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records, curve
+            )
+            if curve is not None:
+                curve.evaluator.close()
             self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
 
     def _warmup(self) -> None:
