@@ -4,7 +4,8 @@
 # (evaluation.offline_every: the offline learning curve, pretrained/<key>/offline_curve.json). The runs then stop
 # after one online step: they exist only to record the curve's last point. Data: 200 play episodes of the scene
 # domain made with the scripted oracle of the ogbench package (seed 0; synthetic, not the official 1,000-episode
-# files). The paper's sparse reward for Scene, alpha 300, 2 x 128 networks, batch 128, 3 seeds.
+# files). The paper's sparse reward for Scene, alpha 300, 2 x 128 networks, batch 128, the whole update compiled,
+# 3 seeds.
 #
 #   python -m sb3_cfp.sources.ogbench generate --env scene --num-episodes 200 --seed 0 --workers 1 \
 #       --out data/ogbench_play/scene
@@ -23,8 +24,9 @@ overrides:
   n_timesteps: 1
   batch_size: 128
   alpha: 300
-  learning_starts: 0
+  learning_starts: 1   # the one online step makes no update
   phase_log_interval: 5000
+  compile_update: true
 algorithm_overrides:
   fql_cfp: {warmup_steps: 0}
 evaluation:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from PIL import Image
 from test_experiments import (
     REPO,
     TASK,
@@ -27,6 +28,7 @@ from test_experiments import (
 )
 
 from sb3_cfp.experiments import load_grid, run_grid
+from sb3_cfp.experiments.plateau import write_plateau_report
 from sb3_cfp.experiments.report import write_report
 from sb3_cfp.experiments.store import read_json
 
@@ -336,3 +338,9 @@ def test_an_offline_curve_evaluates_inside_the_offline_phase_without_changing_it
     counted = read_json(folder / "pretrain.json")["compute"] if reuse else rb["compute"]
     assert counted["evaluation"]["count"] == (3 if reuse else 3 + 2)
     assert rb["compute"]["evaluation"]["count"] == ra["compute"]["evaluation"]["count"] + (-1 if reuse else 2)
+    # the plateau report reads the curve wherever it lies
+    analysis = write_plateau_report(tmp_path / "curve", tmp_path / "plateau")
+    assert list(analysis) == [f"{TASK}/fql"] and analysis[f"{TASK}/fql"]["points"] == [3, 6, 7]
+    assert "too few seeds (1 < 3)" in (tmp_path / "plateau" / "plateau.md").read_text()
+    with Image.open(tmp_path / "plateau" / "offline_curves.png") as image:
+        assert round(image.info["dpi"][0]) >= 150

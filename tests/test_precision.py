@@ -115,7 +115,7 @@ def test_compiled_fp32_update_equals_eager(key: str) -> None:
     for model in (eager, compiled):
         th.manual_seed(0), np.random.seed(0)
         model.learn(2)
-    assert compiled._compiled_losses is not None and compiled.compile_update is True  # no fallback happened
+    assert compiled._compiled_update is not None and compiled.compile_update is True  # no fallback happened
     for (name, a), (_, b) in zip(eager.policy.state_dict().items(), compiled.policy.state_dict().items()):
         th.testing.assert_close(a, b, rtol=1e-4, atol=1e-5, msg=name)
 

@@ -227,3 +227,23 @@ def test_ogbench_shards_load_one_at_a_time(ogbench_data_dir: Path, tmp_path: Pat
     assert len(load_ogbench(env_id, dataset_dir=tmp_path)) == 800
     with pytest.raises(ValueError, match="shard 2 requested, but the data hold 2 shard"):
         load_ogbench(env_id, dataset_dir=tmp_path, shard=2)
+
+
+@pytest.mark.slow
+def test_the_compiled_update_refuses_a_non_finite_update_without_applying_it() -> None:
+    model = make_model("fql", offline_steps=10, compile_update=True)
+    model.ensure_offline_data()
+    model.pretrain(steps=3)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    adam = {k: v.clone() for k, v in model.policy.critic_optimizer.state[model.policy.critic.net.output.weight].items()}
+    _poison(model, at_update=4)
+    with pytest.raises(DivergenceError, match="non-finite critic_loss.*offline update 4.*not applied"):
+        model.pretrain(steps=2)
+    assert model.compile_update is True and model._compiled_update is not None  # the compiled graph refused it
+    after = model.policy.state_dict()
+    assert all(th.equal(before[k], after[k]) for k in before)  # actor, critic, target: nothing changed
+    state = model.policy.critic_optimizer.state[model.policy.critic.net.output.weight]
+    assert all(th.equal(adam[k], state[k]) for k in adam)  # nor did Adam's moments or its step count
+    model.replay_buffer.sample = type(model.replay_buffer).sample.__get__(model.replay_buffer)
+    model.pretrain(steps=1)  # a clean batch afterwards is applied again
+    assert not th.equal(before["critic.net.output.weight"], model.policy.state_dict()["critic.net.output.weight"])

@@ -136,9 +136,12 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         as soon as a loss or the gradient norm is not finite, before the update is applied
     :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights, fp32 optimiser state and fp32 losses,
         Q values, TD targets and LayerNorm statistics (``docs/benchmarks.md`` compares the learning curves)
-    :param compile_update: compile the loss function with ``torch.compile`` (True, or a ``torch.compile`` mode such
-        as ``"max-autotune-no-cudagraphs"`` or, on a GPU, ``"reduce-overhead"`` for CUDA graphs); the first update of
-        each graph takes a minute or two. If compilation fails, training goes on eagerly with a warning
+    :param compile_update: compile the whole update -- losses, gradients, the divergence gate, the target update and
+        both Adam steps -- into one graph with ``torch.compile`` (True, or a ``torch.compile`` mode such as
+        ``"max-autotune-no-cudagraphs"`` or, on a GPU, ``"reduce-overhead"`` for CUDA graphs; see
+        :mod:`sb3_cfp.common.compiled_update`). The first update of each kind compiles for a minute or two once per
+        machine (Inductor's caches keep the result for later processes). If compilation fails, training goes on
+        eagerly with a warning
     :param action_noise: optional extra exploration noise (the references use none)
     :param replay_buffer_class: a :class:`~sb3_cfp.common.buffers.ChunkReplayBuffer` subclass (None: that class)
     :param replay_buffer_kwargs: extra keyword arguments of the replay buffer (``horizon``, ``gamma`` and
@@ -250,7 +253,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         )
         self.divergence_guard = bool(divergence_guard)
         self.compile_update = compile_update if isinstance(compile_update, str) else bool(compile_update)
-        self._compiled_losses: Any = None
+        self._compiled_update: Any = None
         self.offline_shard = 0
         self.policy_kwargs.update(
             horizon=self.horizon, flow_steps=self.flow_steps, q_agg=self.q_agg, precision=check_precision(precision)
@@ -309,7 +312,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback", "_compiled_losses"]
+        excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback", "_compiled_update"]
         return [*super()._excluded_save_params(), *excluded]
 
     def save(
@@ -770,15 +773,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         # the terms are summed directly: Inductor (torch 2.13, CPU) drops the gradient of a zero accumulator
         return critic_loss + actor_loss, {**critic_info, **info}
 
-    def _loss_function(self) -> Any:
-        """:meth:`_losses`, compiled when ``compile_update`` asks for it (built once per model)."""
-        if not self.compile_update:
-            return self._losses
-        if self._compiled_losses is None:
-            mode = self.compile_update if isinstance(self.compile_update, str) else None
-            self._compiled_losses = th.compile(self._losses, mode=mode, dynamic=False)
-        return self._compiled_losses
-
     def _q_term(
         self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
@@ -801,14 +795,19 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
         The target critic is moved toward the *pre-update* critic (the references' order,
         ``seohongpark/fql@agents/fql.py``). With ``divergence_guard`` a non-finite loss or gradient norm raises
-        :class:`DivergenceError` before anything is changed.
+        :class:`DivergenceError` and the update is not applied. With ``compile_update`` the whole update is one
+        compiled graph (:mod:`sb3_cfp.common.compiled_update`).
 
         :param batch: the minibatch
         :param critic: train the critic (TD loss, target update)
         :param q_loss: include the actor's Q-loss (needs ``critic``)
         """
         noise = self._draw_noise(batch.observations.shape[0], critic)
-        total, info = self._compute_losses(batch, noise, critic, q_loss)
+        if self.compile_update:
+            info = self._compiled_gradient_step(batch, noise, critic, q_loss)
+            if info is not None:
+                return info
+        total, info = self._losses(batch, noise, critic, q_loss)
         policy = self.policy
         policy.actor_optimizer.zero_grad(set_to_none=True)
         if critic:
@@ -822,32 +821,47 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         policy.actor_optimizer.step()
         return info
 
-    def _compute_losses(
+    def _compiled_gradient_step(
         self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        losses = self._loss_function()
-        if losses is self._losses:
-            return losses(batch, noise, critic, q_loss)
+    ) -> dict[str, th.Tensor] | None:
+        """The update as one compiled graph; None (after a loud warning, ``compile_update`` then off) if compiling
+        fails, so that the caller runs it eagerly."""
+        from sb3_cfp.common.compiled_update import CompiledUpdate
+
         try:
-            return losses(batch, noise, critic, q_loss)
+            if self._compiled_update is None:
+                mode = self.compile_update if isinstance(self.compile_update, str) else None
+                self._compiled_update = CompiledUpdate(self, mode=mode, guard=self.divergence_guard)
+            info = self._compiled_update(batch, noise, critic, q_loss)
         except Exception as exc:  # noqa: BLE001  (any compiler failure: fall back, loudly)
             warnings.warn(
                 f"{type(self).__name__}: torch.compile of the update failed ({type(exc).__name__}: {exc}); "
                 "training goes on eagerly (compile_update=False)",
                 stacklevel=user_stacklevel(),
             )
-            self.compile_update, self._compiled_losses = False, None
-            return self._losses(batch, noise, critic, q_loss)
+            self.compile_update, self._compiled_update = False, None
+            return None
+        if self.divergence_guard and not bool(self._compiled_update.healthy):
+            self._compiled_update.healthy.fill_(True)  # the update was not applied; a retry starts afresh
+            self._raise_divergence(info, grad_norm=None)
+        return info
 
     def _check_finite(self, total: th.Tensor, info: dict[str, th.Tensor], critic: bool) -> None:
         """Raise :class:`DivergenceError` if the loss or the gradient norm is NaN or infinite (one host sync)."""
         params = self.policy.actor_parameters() + (list(self.policy.critic.parameters()) if critic else [])
         grads = [p.grad for p in params if p.grad is not None]
         grad_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads))) if grads else th.zeros(())
-        if bool(th.isfinite(total) & th.isfinite(grad_norm)):
-            return
+        if not bool(th.isfinite(total) & th.isfinite(grad_norm)):
+            self._raise_divergence(info, grad_norm=grad_norm.item())
+
+    def _raise_divergence(self, info: dict[str, th.Tensor], grad_norm: float | None) -> None:
+        """Raise the :class:`DivergenceError` of the update that is being made (not applied).
+
+        :param info: the update's logged loss terms (the non-finite ones are named)
+        :param grad_norm: the gradient norm, if known
+        """
         bad = [key for key, value in info.items() if not bool(th.isfinite(value).all())]
-        terms = ", ".join(bad) if bad else f"the gradient (norm {grad_norm.item()})"
+        terms = ", ".join(bad) if bad else "the gradient" + ("" if grad_norm is None else f" (norm {grad_norm})")
         update = self.offline_updates if self.phase is Phase.OFFLINE else self.warmup_updates
         where = (
             f"{self.phase} update {update + 1}"

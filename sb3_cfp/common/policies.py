@@ -189,6 +189,11 @@ class FlowPolicy(BasePolicy):
             return th.zeros(shape, device=self.device)
         return th.randn(shape, device=self.device)
 
+    @property
+    def noise_shape(self) -> tuple[int, ...]:
+        """The shape of one state's policy noise: ``(D,)`` (QC: ``(N, D)``), as :meth:`target_noise` draws it."""
+        return (self.chunk_dim,)
+
     def target_noise(self, batch_size: int) -> th.Tensor:
         """The noise :meth:`sample_chunks` consumes for ``batch_size`` states: (B, D) (QC: (B, N, D)).
 

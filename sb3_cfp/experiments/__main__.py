@@ -7,6 +7,7 @@ Usage::
     python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
+    python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR    # offline curves (evaluation.offline_every)
 
 ``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
 """
@@ -67,6 +68,11 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", default=None, help="write the table (markdown) and FILE.json beside it")
     compare.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
     compare.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
+    plateau = sub.add_parser(
+        "plateau", help="the offline learning curves of a results directory (evaluation.offline_every) and plateaus"
+    )
+    plateau.add_argument("results", help="results directory")
+    plateau.add_argument("--out", required=True, help="report directory (plateau.md, plateau.json, offline_curves.png)")
     show = sub.add_parser("show", help="list the runs of a grid and the offline phases they share")
     show.add_argument("grid", help="grid YAML file")
     return parser
@@ -125,6 +131,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.write_text(table)
                 out.with_suffix(".json").write_text(json.dumps(comparison, indent=1) + "\n")
+            return 0
+        if args.command == "plateau":
+            from sb3_cfp.experiments.plateau import write_plateau_report
+
+            analysis = write_plateau_report(args.results, args.out)
+            print(f"offline curves of {len(analysis)} (task, method) pairs written to {args.out}")
             return 0
         grid = load_grid(args.grid)
         print(f"{grid.name}: {describe_runs(grid.runs)}")

@@ -434,6 +434,7 @@ class _Run:
                 "every": config.evaluation["every"],
                 "episode_seed": self.eval_seed,
                 "policy": "stochastic (noise sampled), open-loop chunks",
+                "noise": "per episode: a generator seeded with the episode's seed",
                 "success": "info['success'] (else info['is_success']) of each episode's last step",
             },
             "n_timesteps": config.n_timesteps,

@@ -57,6 +57,10 @@ class QCPolicy(FlowPolicy):
         best = scores.argmax(dim=1)
         return candidates[th.arange(obs.shape[0], device=obs.device), best], scores
 
+    @property
+    def noise_shape(self) -> tuple[int, ...]:
+        return (self.num_samples, self.chunk_dim)
+
     def target_noise(self, batch_size: int) -> th.Tensor:
         return self.sample_noise((batch_size, self.num_samples))
 

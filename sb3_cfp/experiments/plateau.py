@@ -1,0 +1,222 @@
+"""The offline plateau: offline learning curves (``evaluation.offline_every``), the plateau rule, a table and a figure.
+
+A grid whose offline phase records a curve (``offline_curve.json`` in ``pretrained/<key>/`` or in a run's folder)
+answers "does more offline training still help?". The rule applied here, per method and task, over the seeds that
+have the whole curve:
+
+- the **plateau** is the first evaluated update count ``u`` from which no later point is significantly higher: for
+  every later point ``v`` the 95% percentile-bootstrap interval (over seeds, paired by seed) of
+  ``success(v) - success(u)`` reaches 0 or lies below it;
+- the curve **has plateaued** within its budget when that ``u`` lies in the first two thirds of the budget, i.e. the
+  last third of the budget brought no significant rise.
+
+With fewer than 3 seeds no interval is computed and the table says so: the rule needs at least 3.
+
+``python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR`` writes ``plateau.md``, ``plateau.json`` and
+``offline_curves.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+MIN_SEEDS = 3
+"""Seeds the plateau rule needs (fewer: the table gives the curve without a verdict)."""
+
+
+def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
+    """Every offline curve point of a results directory, one row per (run's pretraining, update count).
+
+    :param results_dir: a results directory of ``experiments run``
+    :return: columns ``algo``, ``paradigm``, ``env_id``, ``seed``, ``offline_updates``, ``success_rate``,
+        ``episodes``, ``source`` (the curve's folder, relative to ``results_dir``)
+    """
+    from sb3_cfp import registry
+
+    root = Path(results_dir)
+    rows: list[dict[str, Any]] = []
+    seen: set[Path] = set()
+    for config_path in sorted((root / "runs").rglob("config.json")):
+        info = json.loads(config_path.read_text())
+        config = info["config"]
+        folder = root / "pretrained" / info["pretrain_key"] if info.get("reuses_pretrained") else config_path.parent
+        path = folder / "offline_curve.json"
+        if path in seen or not path.is_file():
+            continue
+        seen.add(path)
+        paradigm = registry.algorithm_class(config["algo"]).paradigm
+        for point in json.loads(path.read_text())["points"]:
+            rows.append(
+                {
+                    "algo": config["algo"],
+                    "paradigm": paradigm,
+                    "env_id": config["env_id"],
+                    "seed": int(config["seed"]),
+                    "offline_updates": int(point["offline_updates"]),
+                    "success_rate": float(point["success_rate"]),
+                    "episodes": int(point["episodes"]),
+                    "source": str(folder.relative_to(root)),
+                }
+            )
+    columns = ["algo", "paradigm", "env_id", "seed", "offline_updates", "success_rate", "episodes", "source"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def paired_rise_interval(later: np.ndarray, earlier: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """Mean of ``later - earlier`` over seeds and its 95% percentile-bootstrap interval (scipy, 2,000 resamples).
+
+    :param later: success per seed at the later point
+    :param earlier: success per seed at the earlier point (same seed order)
+    :param seed: seed of the resampling
+    """
+    diff = np.asarray(later, dtype=float) - np.asarray(earlier, dtype=float)
+    if np.all(diff == diff[0]):
+        return float(diff[0]), float(diff[0]), float(diff[0])
+    result = stats.bootstrap(
+        (diff,), np.mean, confidence_level=0.95, n_resamples=2000, method="percentile", random_state=seed
+    )
+    return float(diff.mean()), float(result.confidence_interval.low), float(result.confidence_interval.high)
+
+
+def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
+    """The plateau of one method on one task (the rule of the module docstring).
+
+    :param curves: the rows of one ``(algo, env_id)`` of :func:`load_offline_curves`
+    :return: ``seeds``, ``points`` (update counts), ``mean`` / ``low`` / ``high`` success per point (95% percentile
+        bootstrap over seeds), ``plateau`` (update count, None below :data:`MIN_SEEDS`), ``plateaued`` (bool or
+        None), ``rise_last_third`` (mean, low, high of the last point minus the point at two thirds of the budget)
+    """
+    table = curves.pivot_table(index="seed", columns="offline_updates", values="success_rate")
+    table = table.dropna(axis=0)  # seeds with the whole curve only
+    points = [int(p) for p in table.columns]
+    values = table.to_numpy()
+    result: dict[str, Any] = {"seeds": int(len(table)), "points": points}
+    means, lows, highs = [], [], []
+    for column in values.T:
+        means.append(float(column.mean()) if len(column) else float("nan"))
+        if len(column) >= 2 and not np.all(column == column[0]):
+            ci = stats.bootstrap((column,), np.mean, n_resamples=2000, method="percentile", random_state=0)
+            lows.append(float(ci.confidence_interval.low))
+            highs.append(float(ci.confidence_interval.high))
+        else:
+            lows.append(means[-1])
+            highs.append(means[-1])
+    result.update(mean=means, low=lows, high=highs, plateau=None, plateaued=None, rise_last_third=None)
+    if len(table) < MIN_SEEDS or not points:
+        return result
+    for i, start in enumerate(points):
+        if all(paired_rise_interval(values[:, j], values[:, i])[1] <= 0.0 for j in range(i + 1, len(points))):
+            result["plateau"] = start
+            break
+    budget = points[-1]
+    third = min(range(len(points)), key=lambda k: abs(points[k] - 2 * budget / 3))
+    result["rise_last_third"] = list(paired_rise_interval(values[:, -1], values[:, third]))
+    result["plateaued"] = result["plateau"] is not None and result["plateau"] <= 2 * budget / 3
+    return result
+
+
+def analyse_plateaus(curves: pd.DataFrame) -> dict[str, dict[str, Any]]:
+    """:func:`plateau_of` for every ``(env_id, algo)`` of ``curves``, keyed ``"<env_id>/<algo>"``.
+
+    :param curves: :func:`load_offline_curves`'s table
+    """
+    return {
+        f"{env_id}/{algo}": {"env_id": env_id, "algo": algo, **plateau_of(group)}
+        for (env_id, algo), group in curves.groupby(["env_id", "algo"], sort=True)
+    }
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
+    """The plateau table: per task and method, success per point (mean [95% CI]) and the verdict.
+
+    :param analysis: :func:`analyse_plateaus`'s result
+    """
+    lines = [
+        "| task | method | seeds | success % at each offline update count (mean [95% CI]) | plateau | "
+        "last third: rise (points) | plateaued |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for entry in analysis.values():
+        curve = "; ".join(
+            f"{p // 1000}k: {_pct(m)} [{_pct(lo)}, {_pct(hi)}]"
+            for p, m, lo, hi in zip(entry["points"], entry["mean"], entry["low"], entry["high"])
+        )
+        if entry["plateau"] is None and entry["seeds"] < MIN_SEEDS:
+            verdict, plateau, rise = f"too few seeds ({entry['seeds']} < {MIN_SEEDS})", "–", "–"
+        else:
+            plateau = "none" if entry["plateau"] is None else f"{entry['plateau'] // 1000}k"
+            mean, low, high = entry["rise_last_third"]
+            rise = f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+            verdict = "yes" if entry["plateaued"] else "no"
+        lines.append(
+            f"| {entry['env_id']} | {entry['algo']} | {entry['seeds']} | {curve} | {plateau} | {rise} | {verdict} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]], path: Path, dpi: int = 150) -> None:
+    """Success against offline updates per task (one panel each), mean and 95% CI band per method.
+
+    :param curves: :func:`load_offline_curves`'s table
+    :param analysis: :func:`analyse_plateaus`'s result
+    :param path: the PNG to write
+    :param dpi: resolution
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted(curves["env_id"].unique())
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6.0 * len(tasks), 4.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for entry in (e for e in analysis.values() if e["env_id"] == task):
+            x = np.asarray(entry["points"]) / 1000
+            (line,) = ax.plot(
+                x, 100 * np.asarray(entry["mean"]), marker="o", label=f"{entry['algo']} ({entry['seeds']} seeds)"
+            )
+            ax.fill_between(
+                x, 100 * np.asarray(entry["low"]), 100 * np.asarray(entry["high"]), alpha=0.2, color=line.get_color()
+            )
+            if entry["plateau"] is not None:
+                ax.axvline(entry["plateau"] / 1000, color=line.get_color(), linestyle=":", linewidth=1.5)
+        ax.set_title(task, fontsize=12)
+        ax.set_xlabel("offline updates (thousands)", fontsize=11)
+        ax.set_ylabel("success rate (%)", fontsize=11)
+        ax.tick_params(labelsize=10)
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=10)
+    fig.suptitle("Offline learning curves (mean, 95% bootstrap CI over seeds; dotted: plateau)", fontsize=12)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def write_plateau_report(results_dir: str | Path, out: str | Path) -> dict[str, dict[str, Any]]:
+    """Write ``plateau.md``, ``plateau.json`` and ``offline_curves.png`` for a results directory.
+
+    :param results_dir: a results directory whose grid sets ``evaluation.offline_every``
+    :param out: the report directory (created)
+    :raises ValueError: when the directory holds no offline curve
+    """
+    curves = load_offline_curves(results_dir)
+    if curves.empty:
+        raise ValueError(f"{results_dir} holds no offline curve (a grid records one with evaluation.offline_every)")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    analysis = analyse_plateaus(curves)
+    (out / "plateau.md").write_text(plateau_markdown(analysis))
+    (out / "plateau.json").write_text(json.dumps(analysis, indent=1) + "\n")
+    plot_offline_curves(curves, analysis, out / "offline_curves.png")
+    return analysis

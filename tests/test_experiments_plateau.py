@@ -1,0 +1,70 @@
+"""The offline plateau rule and its report (sb3_cfp.experiments.plateau)."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from sb3_cfp.experiments.plateau import MIN_SEEDS, analyse_plateaus, plateau_markdown, plateau_of
+
+
+def curves(values_per_seed: dict[int, list[float]], points: list[int], algo: str = "fql") -> pd.DataFrame:
+    rows = [
+        {"algo": algo, "paradigm": "o2o", "env_id": "task", "seed": seed, "offline_updates": p, "success_rate": v}
+        for seed, values in values_per_seed.items()
+        for p, v in zip(points, values)
+    ]
+    return pd.DataFrame(rows)
+
+
+POINTS = [5000, 10000, 15000, 20000, 25000, 30000]
+
+
+def test_a_curve_that_rises_then_stays_flat_plateaus_where_it_stops_rising() -> None:
+    table = curves(
+        {
+            0: [0.0, 0.2, 0.5, 0.52, 0.5, 0.5],
+            1: [0.1, 0.3, 0.6, 0.6, 0.62, 0.58],
+            2: [0.0, 0.25, 0.55, 0.5, 0.56, 0.55],
+        },
+        POINTS,
+    )
+    result = plateau_of(table)
+    assert result["seeds"] == 3 and result["plateau"] == 15000 and result["plateaued"] is True
+    mean, low, high = result["rise_last_third"]
+    assert low <= 0.0 <= high or high <= 0.0
+
+
+def test_a_curve_still_rising_at_the_end_has_not_plateaued() -> None:
+    table = curves({s: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5 + 0.01 * s] for s in range(4)}, POINTS)
+    result = plateau_of(table)
+    assert result["plateau"] == 30000 and result["plateaued"] is False  # only the last point has no later rise
+    assert result["rise_last_third"][1] > 0
+
+
+def test_too_few_seeds_get_no_verdict_and_the_table_says_so() -> None:
+    table = curves({0: [0.0, 0.5, 0.5, 0.5, 0.5, 0.5], 1: [0.0, 0.4, 0.5, 0.5, 0.5, 0.5]}, POINTS)
+    analysis = analyse_plateaus(table)
+    entry = analysis["task/fql"]
+    assert entry["plateau"] is None and entry["plateaued"] is None and entry["seeds"] == 2 < MIN_SEEDS
+    assert "too few seeds (2 < 3)" in plateau_markdown(analysis)
+
+
+def test_seeds_without_the_whole_curve_are_left_out() -> None:
+    full = {s: [0.0, 0.2, 0.4, 0.4, 0.4, 0.4] for s in range(3)}
+    table = pd.concat([curves(full, POINTS), curves({7: [0.0, 0.1]}, POINTS[:2])])
+    assert plateau_of(table)["seeds"] == 3
+
+
+@pytest.mark.parametrize("algo", ["fql", "fql_cfp"])
+def test_methods_are_analysed_apart(algo: str) -> None:
+    table = pd.concat(
+        [
+            curves({s: [0.1] * 6 for s in range(3)}, POINTS, "fql"),
+            curves({s: [0.3] * 6 for s in range(3)}, POINTS, "fql_cfp"),
+        ]
+    )
+    analysis = analyse_plateaus(table)
+    expected = 0.1 if algo == "fql" else 0.3
+    assert analysis[f"task/{algo}"]["mean"] == pytest.approx([expected] * 6)
+    assert analysis[f"task/{algo}"]["plateau"] == 5000
