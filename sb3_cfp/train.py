@@ -14,6 +14,9 @@ For the eight variants, three defaults differ from RL Zoo's, and an explicit fla
 - ``--conf-file <package>/zoo_configs/<algo>.yml``, the configs installed with sb3-cfp (RL Zoo would look for
   ``rl_zoo3/hyperparams/<algo>.yml``, which does not exist for these algorithms).
 
+``-n N`` scales every phase of the entry by ``N / n_timesteps`` (offline, warm-up, ``learning_starts``), and a run
+whose online phase would make no update is refused (``docs/zoo.md``, "Budgets").
+
 The run uses :class:`~sb3_cfp.zoo.exp_manager.FlowExperimentManager`: offline / warm-up checkpoints every
 ``--save-freq`` updates, ``progress.csv`` in the run directory, and ``-i`` resuming the phase it stopped in.
 """
@@ -70,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     register_zoo()
     import rl_zoo3.train as zoo_train
 
+    from sb3_cfp.zoo.budget import BudgetError
     from sb3_cfp.zoo.exp_manager import FlowExperimentManager
 
     args = with_flow_defaults(sys.argv[1:] if argv is None else argv)
@@ -78,6 +82,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     zoo_train.ExperimentManager = FlowExperimentManager  # type: ignore[misc]
     try:
         zoo_train.train()
+    except BudgetError as exc:
+        raise SystemExit(f"error: {exc}") from None
     finally:
         sys.argv = saved_argv
         zoo_train.ExperimentManager = saved_manager  # type: ignore[misc]

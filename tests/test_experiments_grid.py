@@ -112,6 +112,9 @@ def test_policy_kwargs_are_parsed_without_evaluating_code() -> None:
         ({"evaluation": {"episodes": 0}}, "evaluation.episodes must be an integer >= 1"),
         ({"algorithm_overrides": {"qc": {"num_samples": 4}}}, "names 'qc', which is not among the grid's algorithms"),
         ({"tasks": [TASK]}, r"unknown grid keys \['tasks'\]"),
+        # the paper entry's learning_starts 5000 is not scaled by an n_timesteps override: no online update
+        ({"overrides": {"n_timesteps": 200}}, "200 online steps with learning_starts 5000 make no online update"),
+        ({"budget": {"steps": 1e-6}, "overrides": {"learning_starts": 5}}, "1 online steps with learning_starts 5"),
     ],
 )
 def test_bad_grids_name_the_problem(change: dict, message: str) -> None:

@@ -33,6 +33,7 @@ from typing import Any
 import yaml
 
 from sb3_cfp import registry
+from sb3_cfp.zoo.budget import STEP_KEYS, BudgetError, check_online_updates, default_learning_starts, scale_count
 from sb3_cfp.zoo.configs import default_config_dir, read_config
 
 GRID_KEYS: frozenset[str] = frozenset(
@@ -86,9 +87,6 @@ networks, batch size, learning rate, gamma, tau, horizon, flow steps, alpha / N,
 interval, ...) is part of the pretraining key, including settings the offline phase of one paradigm does not read
 (e.g. tau under CFP): the rule is conservative."""
 
-STEP_KEYS: tuple[str, ...] = ("offline_steps", "warmup_steps", "n_timesteps", "learning_starts", "phase_log_interval")
-"""Entry keys that ``budget.steps`` multiplies."""
-
 DEFAULT_EVALUATION: dict[str, Any] = {"episodes": 50, "every": 100_000, "seed": 100_000}
 """The paper's protocol as the references run it: 50 episodes every 100k online steps (scaled by ``budget.steps``);
 episode ``i`` of run seed ``s`` resets its env with seed ``evaluation.seed + 1000 * s + i`` at every evaluation."""
@@ -138,9 +136,7 @@ class Budget:
 
         :param value: a step count of the config
         """
-        if value == 0:
-            return 0
-        return max(1, int(round(value * self.steps)))
+        return scale_count(value, self.steps)
 
     def scale_net_arch(self, net_arch: Any) -> Any:
         """Scale widths and set the depth of a ``net_arch`` list (or of each list of a ``dict(pi=..., qf=...)``).
@@ -577,6 +573,11 @@ def expand_grid(spec: Mapping[str, Any], base_dir: Path, default_name: str = "gr
                 env_kwargs = entry.pop("env_kwargs") or {}
                 if not isinstance(env_kwargs, Mapping):
                     raise GridError(f"{algo}/{env_id}: env_kwargs must be a mapping, got {env_kwargs!r}")
+                learning_starts = entry.get("learning_starts", default_learning_starts(registry.algorithm_class(algo)))
+                try:
+                    check_online_updates(n_timesteps, int(learning_starts), f"{algo}/{env_id} {setting_label(combo)}")
+                except BudgetError as exc:
+                    raise GridError(str(exc)) from None
                 if "buffer_size" in entry:
                     # the ring never wraps when it holds every online step: same behaviour, less memory
                     entry["buffer_size"] = min(int(entry["buffer_size"]), n_timesteps)

@@ -1,6 +1,6 @@
 """RL Zoo's ``ExperimentManager`` with what the flow algorithms need; every Zoo flag keeps its meaning.
 
-:class:`FlowExperimentManager` changes three things, and only for the keys of :data:`sb3_cfp.registry.KEYS`:
+:class:`FlowExperimentManager` changes four things, and only for the keys of :data:`sb3_cfp.registry.KEYS`:
 
 1. **Callbacks.** It adds :class:`~sb3_cfp.zoo.callbacks.ZooPhases` (offline / warm-up phases with a checkpoint
    every ``--save-freq`` updates, then one evaluation at online step 0) and
@@ -13,6 +13,11 @@
    truncation, so that no action chunk runs from the interrupted episode into the next one.
 3. **Eval env kwargs.** The eval env gets the YAML's ``env_kwargs`` too (RL Zoo 2.9 passes them to the eval env
    only when ``--env-kwargs`` is also given), unless ``--eval-env-kwargs`` is passed.
+4. **Budget (``-n``).** ``-n N`` scales every phase, not only the online one: ``offline_steps``, ``warmup_steps``,
+   ``learning_starts`` and ``phase_log_interval`` are multiplied by ``N / n_timesteps`` of the entry (the rule of a
+   grid's ``budget.steps``, :func:`sb3_cfp.zoo.budget.scale_phases`), except the keys set with ``-params`` and
+   except when continuing with ``-i`` (the loaded model keeps its phases). A run whose online phase would make no
+   update (``n_timesteps <= learning_starts``) is refused with a :class:`~sb3_cfp.zoo.budget.BudgetError`.
 
 Phase resumption itself needs nothing here: the phase reached (offline / warm-up / online) and its update counters
 are saved in every model zip, so ``learn()`` after loading continues the interrupted phase.
@@ -32,6 +37,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cfp import registry
 from sb3_cfp.common.callbacks import ResetCriticAndWarmup
+from sb3_cfp.zoo.budget import check_online_updates, default_learning_starts, scale_phases
 from sb3_cfp.zoo.callbacks import CSVLoggerCallback, ZooPhases
 
 _CHECKPOINT_RE = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
@@ -73,9 +79,14 @@ class FlowExperimentManager(ExperimentManager):
 
         (RL Zoo 2.9 gives the YAML ``env_kwargs`` to the eval env only when ``--env-kwargs`` is also passed, so
         the evaluation would otherwise run on a differently configured env, e.g. another time limit.)
+
+        :raises BudgetError: for a new run whose online phase would make no update
         """
         result = super()._preprocess_hyperparams(hyperparams)
         if self.is_flow_algo:
+            if not self.trained_agent:  # a continued run counts its steps from where it stopped
+                learning_starts = result[0].get("learning_starts", default_learning_starts(ALGOS[self.algo]))
+                check_online_updates(self.n_timesteps, int(learning_starts), f"{self.algo} on {self.env_name.gym_id}")
             self.deterministic_eval = False  # the paper's protocol: stochastic evaluation episodes
             if not self.monitor_kwargs and self._reports_success():
                 # the monitor CSVs then carry the success flag: rl_zoo3.plots.plot_train -y success reads it
@@ -83,6 +94,22 @@ class FlowExperimentManager(ExperimentManager):
             if self._eval_env_kwargs_args is None:
                 self.eval_env_kwargs = self.env_kwargs
         return result
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """RL Zoo's entry; with ``-n`` (and no ``-i``) every phase scaled to it, so ``config.yml`` records what ran.
+
+        The keys given with ``-params`` keep their values; the scaled values are printed.
+        """
+        hyperparams, saved = super().read_hyperparameters()
+        if not (self.is_flow_algo and self.n_timesteps > 0 and not self.trained_agent):
+            return hyperparams, saved
+        scaled = scale_phases(hyperparams, self.n_timesteps, keep=set(self.custom_hyperparams or {}))
+        changes = {key: value for key, value in scaled.items() if value != hyperparams.get(key)}
+        if changes:
+            described = ", ".join(f"{key} {hyperparams[key]} -> {value}" for key, value in changes.items())
+            print(f"Scaling every phase to -n {self.n_timesteps}: {described}")
+        saved = type(saved)((key, scaled.get(key, value)) for key, value in saved.items())
+        return scaled, saved
 
     def _reports_success(self) -> bool:
         """Whether the env is one of sb3-cfp's (OGBench, Robomimic), whose step info always holds ``is_success``."""
