@@ -13,7 +13,8 @@
    warm-up and every ``--eval-every`` online steps, and prints each evaluation as it lands;
 4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals), ``summary.json`` and, per algorithm,
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
-   fine-tuning raised the success rate beyond the 95% intervals.
+   fine-tuning raised the success rate beyond the 95% intervals, measured from the end of pretraining (for CFP,
+   after its warm-up, so that the warm-up's own effect is not counted as fine-tuning gain).
 
 It is a demonstration sized for a 2-core CPU (about 10 minutes for ``cube``, the evaluation episodes included;
 25-40 minutes for ``lift``, most of it robosuite steps), not a reproduction of the paper's numbers (those need the
@@ -249,23 +250,56 @@ def _describe(record: dict[str, Any]) -> str:
     return f"{k}/{n} = {k / max(n, 1):.2f} [95% CI {low:.2f}, {high:.2f}]"
 
 
+def pretrained_label(algo: str) -> str:
+    """The evaluation after which an arm's pretraining is over: ``after_warmup`` for CFP, ``after_offline`` for O2O.
+
+    CFP's warm-up is part of its pretraining (a fresh critic trained on the offline data), so its fine-tuning gain is
+    measured from after the warm-up; counting from after the offline phase would add the warm-up's own effect.
+
+    :param algo: the arm's RL Zoo key
+    """
+    from sb3_cfp import registry
+
+    return "after_warmup" if registry.entry(algo).paradigm == "cfp" else "after_offline"
+
+
+def curve_records(algo: str, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The evaluations on an arm's learning curve: from its end of pretraining (online step 0) on.
+
+    A CFP arm's ``after_offline`` point is drawn apart (hollow marker): its step-0 point is after the warm-up.
+
+    :param algo: the arm's RL Zoo key
+    :param records: the arm's evaluations, in order
+    """
+    if pretrained_label(algo) == "after_offline":
+        return list(records)
+    return [r for r in records if r["label"] != "after_offline"]
+
+
+def _counts(record: dict[str, Any]) -> dict[str, Any]:
+    k, n = int(sum(record["successes"])), len(record["successes"])
+    return {"successes": k, "episodes": n, "rate": k / n, "ci95": wilson_interval(k, n)}
+
+
 def summarise(out: Path, arms: tuple[str, ...]) -> dict[str, Any]:
-    """Per arm: the success after pretraining (after the warm-up for CFP too) and at the end, with Wilson CIs."""
+    """Per arm: the success at the end of pretraining (:func:`pretrained_label`: after the warm-up for CFP) and at
+    the end of fine-tuning, with Wilson CIs, and whether the final one is above the first beyond both intervals.
+
+    :param out: the job's output folder
+    :param arms: the arms' RL Zoo keys
+    """
     summary: dict[str, Any] = {}
     for algo in arms:
         records = _records(out, algo)
-        if not records:
+        label = pretrained_label(algo)
+        first = next((r for r in records if r["label"] == label), None)
+        if first is None:
             continue
-        first, last = records[0], records[-1]
-        k0, n0 = int(sum(first["successes"])), len(first["successes"])
-        k1, n1 = int(sum(last["successes"])), len(last["successes"])
-        ci0, ci1 = wilson_interval(k0, n0), wilson_interval(k1, n1)
+        start, final = _counts(first), _counts(records[-1])
         summary[algo] = {
-            "after_pretraining": {"successes": k0, "episodes": n0, "rate": k0 / n0, "ci95": ci0},
-            "final": {
-                "successes": k1, "episodes": n1, "rate": k1 / n1, "ci95": ci1, "online_steps": last["num_timesteps"]
-            },
-            "improved_beyond_ci": ci1[0] > ci0[1],
+            "after_pretraining": {**start, "label": label},
+            "final": {**final, "online_steps": records[-1]["num_timesteps"]},
+            "improved_beyond_ci": final["ci95"][0] > start["ci95"][1],
             "evaluations": [
                 {"label": r["label"], "online_steps": r["num_timesteps"], "successes": int(sum(r["successes"])),
                  "episodes": len(r["successes"])}
@@ -289,8 +323,8 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
         records = _records(out, algo)
         if not records:
             continue
-        offline = [r for r in records if r["label"] == "after_offline"]
-        curve = [r for r in records if r["label"] != "after_offline" or algo == "fql"]
+        curve = curve_records(algo, records)
+        offline = [r for r in records if r not in curve]
         steps = np.array([r["num_timesteps"] for r in curve], dtype=float)
         rates = np.array([np.mean(r["successes"]) for r in curve])
         cis = np.array([wilson_interval(int(sum(r["successes"])), len(r["successes"])) for r in curve])
@@ -409,7 +443,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "rose beyond the 95% intervals" if row["improved_beyond_ci"] else "did not rise beyond the 95% intervals"
         )
         before, after = f"{a['successes']}/{a['episodes']} {_ci(a['ci95'])}", f"{f['successes']}/{f['episodes']}"
-        print(f"  {algo:<8} after pretraining {before} -> after {f['online_steps']} online steps {after} "
+        where = "after the warm-up" if a["label"] == "after_warmup" else "after pretraining"
+        print(f"  {algo:<8} {where} {before} -> after {f['online_steps']} online steps {after} "
               f"{_ci(f['ci95'])}: {verdict}")  # fmt: skip
     print(f"  curve: {curve}")
     print("  A rise during fine-tuning can come from the online data or from the extra updates alone: the control in "

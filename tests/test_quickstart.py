@@ -8,7 +8,7 @@ import json
 import torch as th
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, main
+from sb3_cfp.quickstart import build_model, curve_records, main, summarise
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
@@ -63,3 +63,36 @@ def test_quickstart_makes_task_demos_once(tmp_path, capsys) -> None:
     assert settings["dataset_kwargs"] == {"dataset_dir": str(folder)} and settings["alpha"] == 300.0
     main(argv)  # the second run reuses the data
     assert "using the demonstrations in" in capsys.readouterr().out
+
+
+def _evaluation(label: str, steps: int, successes: int, episodes: int = 50) -> dict:
+    return {"label": label, "num_timesteps": steps, "successes": [1.0] * successes + [0.0] * (episodes - successes)}
+
+
+def _write_records(out, algo: str, records: list[dict]) -> None:
+    (out / algo).mkdir(parents=True)
+    (out / algo / "evaluations.json").write_text(json.dumps(records))
+
+
+def test_summary_measures_cfp_from_after_its_warmup(tmp_path) -> None:
+    # as on the README's run: 10/50 after the warm-up, 19/50 at the end (from 0/50 after offline it would count)
+    cfp_records = [_evaluation("after_offline", 0, 0), _evaluation("after_warmup", 0, 10)]
+    cfp_records += [_evaluation("online", 5000, 15), _evaluation("online", 10000, 19)]
+    _write_records(tmp_path, "fql_cfp", cfp_records)
+    _write_records(tmp_path, "qcfql", [_evaluation("after_offline", 0, 5), _evaluation("online", 10000, 17)])
+    summary = summarise(tmp_path, ("fql_cfp", "qcfql"))
+    cfp = summary["fql_cfp"]
+    assert cfp["after_pretraining"]["successes"] == 10 and cfp["after_pretraining"]["label"] == "after_warmup"
+    assert cfp["improved_beyond_ci"] is False  # [0.11, 0.33] -> [0.26, 0.52] overlap
+    o2o = summary["qcfql"]
+    assert o2o["after_pretraining"]["successes"] == 5 and o2o["after_pretraining"]["label"] == "after_offline"
+    assert o2o["improved_beyond_ci"] is True
+
+
+def test_curves_start_at_the_end_of_pretraining() -> None:
+    records = [_evaluation("after_offline", 0, 5), _evaluation("after_warmup", 0, 8), _evaluation("online", 10, 9)]
+    o2o = [records[0], records[2]]
+    for algo in ("fql", "qcfql"):  # every O2O arm keeps its step-0 point
+        assert curve_records(algo, o2o) == o2o
+    for algo in ("fql_cfp", "qcfql_cfp"):  # CFP's step-0 point is after the warm-up
+        assert curve_records(algo, records) == records[1:]
