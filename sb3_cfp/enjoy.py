@@ -24,12 +24,19 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     :param argv: arguments without the program name (default: ``sys.argv[1:]``)
     """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "-h" in args or "--help" in args:  # answered without importing RL Zoo (torch, SB3, optuna)
+        from sb3_cfp import registry
+        from sb3_cfp.cli import plain_text
+        from sb3_cfp.zoo.help import zoo_help_parser
+
+        zoo_help_parser("enjoy", "sb3-cfp-enjoy", plain_text(__doc__), algos=registry.KEYS).print_help()
+        return
     from sb3_cfp.zoo import register_zoo
 
     register_zoo()
     import rl_zoo3.enjoy as zoo_enjoy
 
-    args = list(sys.argv[1:] if argv is None else argv)
     saved_argv = sys.argv
     sys.argv = [saved_argv[0] if saved_argv else "sb3_cfp.enjoy", *args]
     try:

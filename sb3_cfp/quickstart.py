@@ -10,7 +10,7 @@
    two worker processes of one thread each (one per core);
 3. evaluates each with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes
    that start from the same initial states at every evaluation point) after the offline phase, after the CFP
-   warm-up and every ``--eval-every`` online steps, and prints each evaluation as it lands;
+   warm-up and every ``--eval-freq`` online steps, and prints each evaluation as it lands;
 4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals), ``summary.json`` and, per algorithm,
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
    fine-tuning raised the success rate beyond the 95% intervals, measured from the end of pretraining (for CFP,
@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cfp.cli import DefaultsHelpFormatter, StoreDict, add_deprecated, plain_text
 from sb3_cfp.common.stats import wilson_interval
 
 ARMS: tuple[str, ...] = ("fql", "fql_cfp")
@@ -346,25 +347,60 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     return path
 
 
+def _preset_defaults(field: str) -> str:
+    """``cube: 5000, lift: 10000``: a setting's value in each preset, for ``--help``."""
+    return ", ".join(f"{name}: {_shown(getattr(preset, field))}" for name, preset in sorted(PRESETS.items()))
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, dict):
+        return " ".join(f"{k}:{v}" for k, v in value.items()) or "none"
+    if isinstance(value, tuple):
+        return " ".join(map(str, value))
+    return str(value)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The job's argument parser: RL Zoo's names where RL Zoo has the setting (``-n``, ``--eval-freq``,
+    ``--eval-episodes``, ``--algo``, ``--env-kwargs key:value``, ``--seed``), the old names as deprecated aliases."""
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_cfp.quickstart", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="sb3-cfp-quickstart", description=plain_text(__doc__), formatter_class=DefaultsHelpFormatter
     )
     parser.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS), help="task, data and budget")
-    parser.add_argument("--env", default=None, help="env id (default: the preset's)")
-    parser.add_argument("--source", default=None, choices=list(SOURCES))
-    parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"))
-    for name in ("episodes", "offline-steps", "warmup-steps", "online-steps", "eval-every", "eval-episodes",
-                 "batch-size"):  # fmt: skip
-        parser.add_argument(f"--{name}", type=int, default=None, help="default: the preset's")
-    parser.add_argument("--alpha", type=float, default=None, help="default: the preset's")
-    parser.add_argument("--net-arch", type=int, nargs="+", default=None, help="hidden widths (default: the preset's)")
-    parser.add_argument("--noise", type=float, default=None, help="oracle noise of ogbench-demos (default: preset's)")
-    parser.add_argument("--env-kwargs", type=json.loads, default=None, help="JSON env arguments (default: preset's)")
-    parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=["fql", "fql_cfp", "qcfql", "qcfql_cfp"])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--sequential", action="store_true", help="run the algorithms one after the other")
-    parser.add_argument("--out", type=Path, default=Path("results/quickstart"))
+
+    def per_preset(*names: str, dest: str, text: str, old: str | None = None, **kwargs: Any) -> None:
+        help_text = f"{text} (default: the preset's; {_preset_defaults(dest)})"
+        action = parser.add_argument(*names, dest=dest, default=None, help=help_text, **kwargs)
+        if old is not None:
+            add_deprecated(parser, old, action)
+
+    per_preset("--env", dest="env", text="env id")
+    per_preset("--source", dest="source", text="how the data are made", choices=list(SOURCES))
+    parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"), help="where the data are kept")
+    per_preset("--num-episodes", dest="episodes", text="episodes (demos) to generate", old="--episodes", type=int,
+               metavar="N")  # fmt: skip
+    per_preset("--offline-steps", dest="offline_steps", text="offline updates", type=int, metavar="N")
+    per_preset("--warmup-steps", dest="warmup_steps", text="CFP warm-up updates", type=int, metavar="N")
+    per_preset("-n", "--n-timesteps", dest="online_steps", text="online env steps", old="--online-steps", type=int,
+               metavar="N")  # fmt: skip
+    per_preset("--eval-freq", dest="eval_every", text="online env steps between evaluations", old="--eval-every",
+               type=int, metavar="N")  # fmt: skip
+    per_preset("--eval-episodes", dest="eval_episodes", text="episodes per evaluation", type=int, metavar="N")
+    per_preset("--batch-size", dest="batch_size", text="minibatch size", type=int, metavar="N")
+    per_preset("--alpha", dest="alpha", text="FQL's distillation weight", type=float)
+    per_preset("--net-arch", dest="net_arch", text="hidden widths", type=int, nargs="+", metavar="WIDTH")
+    per_preset("--noise", dest="noise", text="oracle noise of ogbench-demos data", type=float)
+    per_preset("--env-kwargs", dest="env_kwargs", text="env arguments, as RL Zoo's", nargs="+", action=StoreDict,
+               metavar="KEY:VALUE")  # fmt: skip
+    algos = ["fql", "fql_cfp", "qcfql", "qcfql_cfp"]
+    arms = parser.add_argument("--algo", dest="arms", nargs="+", default=list(ARMS), choices=algos, metavar="ALGO",
+                               help=f"the algorithms compared, of {', '.join(algos)}")  # fmt: skip
+    add_deprecated(parser, "--arms", arms)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the data, the models and the evaluations")
+    workers = parser.add_argument("--workers", type=int, default=len(ARMS), metavar="N",
+                                  help="algorithms trained at once, one single-threaded process each")  # fmt: skip
+    add_deprecated(parser, "--sequential", workers, nargs=0, const=1)
+    parser.add_argument("--out", type=Path, default=Path("results/quickstart"), help="output folder")
     return parser
 
 
@@ -392,7 +428,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(
         f"[train] {' and '.join(arms)} on {args.env}: {args.offline_steps} offline updates, {args.warmup_steps} "
         f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "
-        f"point; {'one after the other' if args.sequential else 'in parallel, one thread each'}"
+        f"point; {'one after the other' if args.workers == 1 else f'{args.workers} at once, one thread each'}"
     )
     context = multiprocessing.get_context("spawn")
     workers = [context.Process(target=run_arm, args=(algo, settings, str(args.out)), name=algo) for algo in arms]
@@ -401,7 +437,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     shown: dict[str, int] = {algo: 0 for algo in arms}
     last_status = 0.0
     while pending or running:
-        while pending and (not running or not args.sequential):
+        while pending and len(running) < max(1, args.workers):
             worker = pending.pop(0)
             worker.start()
             running.append(worker)

@@ -28,6 +28,7 @@ import sys
 from collections.abc import Sequence
 
 from sb3_cfp import registry
+from sb3_cfp.cli import plain_text
 from sb3_cfp.zoo.configs import default_config_dir
 
 PAPER_EVAL_FREQ = 100_000
@@ -63,11 +64,38 @@ def with_flow_defaults(args: Sequence[str]) -> list[str]:
     return defaults + args
 
 
+def wants_help(args: Sequence[str]) -> bool:
+    """Whether the command line asks for ``-h`` / ``--help`` (answered without importing RL Zoo).
+
+    :param args: command line arguments without the program name
+    """
+    return "-h" in args or "--help" in args
+
+
+def print_help(prog: str = "sb3-cfp-train") -> None:
+    """Print RL Zoo's ``train`` flags with sb3-cfp's defaults, without importing RL Zoo (:mod:`sb3_cfp.zoo.help`).
+
+    :param prog: the program name shown
+    """
+    from sb3_cfp.zoo.help import zoo_help_parser
+
+    defaults = {
+        "eval_freq": PAPER_EVAL_FREQ,
+        "eval_episodes": PAPER_EVAL_EPISODES,
+        "conf_file": str(default_config_dir() / "<algo>.yml"),
+    }
+    zoo_help_parser("train", prog, plain_text(__doc__), defaults, registry.KEYS).print_help()
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Run RL Zoo's ``train()`` with sb3-cfp registered.
 
     :param argv: arguments without the program name (default: ``sys.argv[1:]``)
     """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(args):
+        print_help()
+        return
     from sb3_cfp.zoo import register_zoo
 
     register_zoo()
@@ -76,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     from sb3_cfp.zoo.budget import BudgetError
     from sb3_cfp.zoo.exp_manager import FlowExperimentManager
 
-    args = with_flow_defaults(sys.argv[1:] if argv is None else argv)
+    args = with_flow_defaults(args)
     saved_argv, saved_manager = sys.argv, zoo_train.ExperimentManager
     sys.argv = [saved_argv[0] if saved_argv else "sb3_cfp.train", *args]
     zoo_train.ExperimentManager = FlowExperimentManager  # type: ignore[misc]

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch as th
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, curve_records, main, summarise
+from sb3_cfp.quickstart import build_model, build_parser, curve_records, main, summarise
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
@@ -16,9 +17,9 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
     summary = main(
         [
             "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
-            "--offline-steps", "6", "--warmup-steps", "2", "--online-steps", "4", "--eval-every", "2",
+            "--offline-steps", "6", "--warmup-steps", "2", "-n", "4", "--eval-freq", "2",
             "--eval-episodes", "2", "--net-arch", "16", "--batch-size", "8", "--alpha", "10",
-            "--env-kwargs", '{"max_episode_steps": 5}', "--out", str(out),
+            "--env-kwargs", "max_episode_steps:5", "--out", str(out),
         ]
     )  # fmt: skip
     labels = {
@@ -48,9 +49,9 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
 
 def test_quickstart_makes_task_demos_once(tmp_path, capsys) -> None:
     argv = [
-        "--preset", "cube", "--episodes", "1", "--offline-steps", "4", "--warmup-steps", "2", "--online-steps", "2",
-        "--eval-every", "2", "--eval-episodes", "1", "--net-arch", "16", "--batch-size", "8",
-        "--env-kwargs", '{"max_episode_steps": 5}', "--arms", "fql_cfp", "--data-dir", str(tmp_path / "data"),
+        "--preset", "cube", "--num-episodes", "1", "--offline-steps", "4", "--warmup-steps", "2", "-n", "2",
+        "--eval-freq", "2", "--eval-episodes", "1", "--net-arch", "16", "--batch-size", "8",
+        "--env-kwargs", "max_episode_steps:5", "--algo", "fql_cfp", "--data-dir", str(tmp_path / "data"),
         "--out", str(tmp_path / "qs"),
     ]  # fmt: skip
     summary = main(argv)
@@ -96,3 +97,27 @@ def test_curves_start_at_the_end_of_pretraining() -> None:
         assert curve_records(algo, o2o) == o2o
     for algo in ("fql_cfp", "qcfql_cfp"):  # CFP's step-0 point is after the warm-up
         assert curve_records(algo, records) == records[1:]
+
+
+def test_old_option_names_still_work_and_warn() -> None:
+    new = build_parser().parse_args(["-n", "4", "--eval-freq", "2", "--num-episodes", "3", "--algo", "fql",
+                                     "--workers", "1", "--env-kwargs", "max_episode_steps:5"])  # fmt: skip
+    with pytest.warns(FutureWarning) as caught:
+        old = build_parser().parse_args(
+            ["--online-steps", "4", "--eval-every", "2", "--episodes", "3", "--arms", "fql", "--sequential",
+             "--env-kwargs", '{"max_episode_steps": 5}']
+        )  # fmt: skip
+    assert vars(old) == vars(new)
+    messages = sorted(str(w.message) for w in caught)
+    assert "--online-steps is deprecated; use --n-timesteps" in messages
+    assert "--sequential is deprecated; use --workers 1" in messages
+    assert "a JSON object for --env-kwargs is deprecated; use key:value pairs" in messages
+
+
+def test_help_names_every_preset_default(capsys) -> None:
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--help"])
+    text = capsys.readouterr().out
+    assert "the preset's;" in text and "(default: the preset's)" not in text
+    assert "cube: 5000, lift: 10000" in text and "cube: max_episode_steps:200, lift: none" in text
+    assert "``" not in text and ":class:" not in text
