@@ -278,8 +278,8 @@ def test_cli_writes_json_and_png(tmp_path, point_env_id, capsys) -> None:
     path = tmp_path / "fql.zip"
     model.save(path)
     out = tmp_path / "diag"
-    args = ["critic-mismatch", str(path), "--env", point_env_id, "--episodes", "3", "--seed", "1"]
-    rc = main([*args, "--out", str(out), "--min-remaining", "0", "--bootstrap", "50"])
+    args = ["critic-mismatch", str(path), "--env", point_env_id, "--eval-episodes", "3", "--seed", "1"]
+    rc = main([*args, "--out", str(out), "--min-remaining", "0", "--n-bootstrap", "50"])
     assert rc == 0
     printed = capsys.readouterr().out
     assert "critic mismatch of FQL" in printed and "verdict" in printed
@@ -460,7 +460,7 @@ def test_reset_critic_cli(tmp_path, point_env_id, capsys) -> None:
     data_path = tmp_path / "point.npz"
     make_dataset(4).save_npz(data_path)
     out = tmp_path / "reset"
-    common = ["--env", point_env_id, "--episodes", "3", "--min-remaining", "0", "--bootstrap", "20"]
+    common = ["--env", point_env_id, "--eval-episodes", "3", "--min-remaining", "0", "--n-bootstrap", "20"]
     args = ["reset-critic", str(path), "--warmup-steps", "4", "--dataset", str(data_path), "--out", str(out)]
     rc = main([*args, *common])
     assert rc == 0

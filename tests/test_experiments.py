@@ -105,7 +105,7 @@ def test_tiny_grid_local_pool_run_report_and_rerun(ogbench_data_dir: Path, tmp_p
     progress = read_json(results / "progress.json")
     assert progress["runs_done"] == 4 and progress["runs_failed"] == 0 and progress["jobs_running"] == 0
 
-    assert main(["report", str(results), "--out", str(report_dir), "--reps", "200"]) == 0
+    assert main(["report", str(results), "--out", str(report_dir), "--n-bootstrap", "200"]) == 0
     report = read_json(report_dir / "report.json")
     for algo in ("fql", "fql_cfp"):
         runs = [r for k, r in records.items() if k.startswith(f"{algo}/")]
@@ -126,7 +126,7 @@ def test_a_failing_run_is_recorded_and_does_not_stop_the_grid(ogbench_data_dir: 
     spec = tiny_grid(ogbench_data_dir, algorithms=["fql", "qc"], seeds=[0])
     spec["algorithm_overrides"] = {"qc": {"num_samples": 0}}  # QC's constructor rejects it
     grid_file = write_grid(tmp_path / "g.yml", spec)
-    assert main(["run", str(grid_file), "--out", str(tmp_path / "res"), "--backend", "serial", "--quiet"]) == 1
+    assert main(["run", str(grid_file), "--out", str(tmp_path / "res"), "--backend", "serial", "--verbose", "0"]) == 1
     qc = tmp_path / "res" / "runs" / "qc" / TASK / "default" / "seed0"
     status = read_json(qc / "status.json")
     assert status["status"] == "failed" and "num_samples" in status["error"]
@@ -141,7 +141,7 @@ def test_a_zero_update_warmup_reuses_the_offline_evaluation(ogbench_data_dir: Pa
     spec = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp", "qc_cfp"], seeds=[0])
     spec["algorithm_overrides"] = {"fql_cfp": {"warmup_steps": 0}, "qc_cfp": {"warmup_steps": 0, "num_samples": 4}}
     grid_file = write_grid(tmp_path / "g.yml", spec)
-    assert main(["run", str(grid_file), "--out", str(tmp_path / "res"), "--backend", "serial", "--quiet"]) == 0
+    assert main(["run", str(grid_file), "--out", str(tmp_path / "res"), "--backend", "serial", "--verbose", "0"]) == 0
     for algo, reused in (("fql_cfp", True), ("qc_cfp", False)):
         record = read_json(tmp_path / "res" / "runs" / algo / TASK / "default" / "seed0" / "evaluations.json")
         offline, warmup = record["evaluations"][:2]

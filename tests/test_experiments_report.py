@@ -217,3 +217,21 @@ def test_compare_pairs_the_seeds_two_grids_share(tmp_path: Path) -> None:
         compare_results(tmp_path / "study", tmp_path / "control", "online@7")
     with pytest.raises(ValueError, match="expected online@<online env steps>"):
         compare_results(tmp_path / "study", tmp_path / "control", "online@ten")
+
+
+def test_a_one_seed_report_says_it_has_no_confidence_intervals(tmp_path: Path, capsys) -> None:
+    from sb3_cfp.experiments.__main__ import main
+
+    fake_results(tmp_path / "one", [0], np.random.default_rng(7))
+    assert main(["report", str(tmp_path / "one"), "--out", str(tmp_path / "rep"), "--n-bootstrap", "50"]) == 0
+    warning = capsys.readouterr().err
+    assert "warning: Too few seeds for a confidence interval: every cell. A bootstrap over one seed" in warning
+    assert "not an uncertainty estimate" in (tmp_path / "rep" / "report.md").read_text()
+    assert main(["compare", str(tmp_path / "one"), str(tmp_path / "one"), "--n-bootstrap", "50"]) == 0
+    assert "Too few seeds for a confidence interval" in capsys.readouterr().out
+    fake_results(tmp_path / "two", [0, 1], np.random.default_rng(7), skip=(f"fql/{TASKS[1]}/default/seed1",))
+    note = write_report(tmp_path / "two", tmp_path / "rep2", reps=50)["too_few_seeds"]
+    assert note.startswith(f"Too few seeds for a confidence interval: FQL-O2O on {TASKS[1]} (1 seed). A bootstrap")
+    fake_results(tmp_path / "three", [0, 1], np.random.default_rng(7))
+    assert write_report(tmp_path / "three", tmp_path / "rep3", reps=50)["too_few_seeds"] is None
+    assert "Too few seeds" not in (tmp_path / "rep3" / "report.md").read_text()

@@ -8,32 +8,40 @@
 - ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID``: the command line.
 """
 
-from sb3_cfp.diagnostics.callback import CriticMismatchCallback
-from sb3_cfp.diagnostics.core import (
-    Estimate,
-    MetricTable,
-    Recommendation,
-    RecommendationRule,
-    bootstrap_metrics,
-    discounted_returns,
-    min_remaining_steps,
-    pair_starts,
-    recommend,
-)
-from sb3_cfp.diagnostics.mismatch import CriticMismatchResult, critic_mismatch, reference_policy
+from __future__ import annotations
 
-__all__ = [
-    "CriticMismatchCallback",
-    "CriticMismatchResult",
-    "Estimate",
-    "MetricTable",
-    "Recommendation",
-    "RecommendationRule",
-    "bootstrap_metrics",
-    "critic_mismatch",
-    "discounted_returns",
-    "min_remaining_steps",
-    "pair_starts",
-    "recommend",
-    "reference_policy",
-]
+import importlib
+from typing import Any
+
+_HOMES: dict[str, str] = {
+    "CriticMismatchCallback": "callback",
+    "CriticMismatchResult": "mismatch",
+    "Estimate": "core",
+    "MetricTable": "core",
+    "Recommendation": "core",
+    "RecommendationRule": "core",
+    "bootstrap_metrics": "core",
+    "critic_mismatch": "mismatch",
+    "discounted_returns": "core",
+    "min_remaining_steps": "core",
+    "pair_starts": "core",
+    "recommend": "core",
+    "reference_policy": "mismatch",
+}
+"""Where each public name lives. They are imported on first use (PEP 562), so that ``python -m
+sb3_cfp.diagnostics --help`` does not import torch."""
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOMES))
+
+
+__all__ = sorted(_HOMES)

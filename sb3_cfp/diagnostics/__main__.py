@@ -1,4 +1,4 @@
-"""Command line: ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID --episodes N``.
+"""Command line: ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID --eval-episodes N``.
 
 Prints the metric table and the verdict, and writes ``critic_mismatch.json`` and ``critic_mismatch.png`` into
 ``--out``. ``reset-critic MODEL.zip --env ID --warmup-steps N`` measures the model with its critic kept and after
@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 from typing import Any
+
+from sb3_cfp.cli import DefaultsHelpFormatter, add_deprecated, plain_text
 
 
 def _load_model(path: str | Path, algo: str | None = None, env: Any = None, **kwargs: Any) -> Any:
@@ -38,17 +40,22 @@ def _load_model(path: str | Path, algo: str | None = None, env: Any = None, **kw
 
 def build_parser() -> argparse.ArgumentParser:
     """The CLI's argument parser."""
-    parser = argparse.ArgumentParser(prog="python -m sb3_cfp.diagnostics", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="sb3-cfp-diagnostics", description=plain_text(__doc__), formatter_class=DefaultsHelpFormatter
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     cm = sub.add_parser(
         "critic-mismatch",
         help="compare a saved model's critic with Monte-Carlo returns of its policy",
         description="Roll the model's policy out and compare its critic with the returns (docs/diagnostics.md).",
+        formatter_class=DefaultsHelpFormatter,
     )
     cm.add_argument("model", type=Path, help="saved model (.zip)")
     cm.add_argument("--env", required=True, help="gymnasium env id the model acts in")
-    cm.add_argument("--episodes", type=int, default=20, help="episodes to roll out (default 20)")
-    cm.add_argument("--seed", type=int, default=0, help="seed of env, policy noise and bootstrap (default 0)")
+    add_deprecated(
+        cm, "--episodes", cm.add_argument("--eval-episodes", type=int, default=20, help="episodes to roll out")
+    )
+    cm.add_argument("--seed", type=int, default=0, help="seed of env, policy noise and bootstrap")
     cm.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
     cm.add_argument(
         "--algo", default=None, help="RL Zoo key of the variant, checked against the file (default: the file's class)"
@@ -59,33 +66,42 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference-steps", type=int, default=0, help="also measure a fresh critic after N TD updates on D"
     )
     cm.add_argument("--dataset", default=None, help="offline dataset id/path for --reference-steps")
-    cm.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
-    cm.add_argument("--device", default="auto", help="torch device (default auto)")
+    add_deprecated(
+        cm, "--bootstrap", cm.add_argument("--n-bootstrap", type=int, default=1000, help="episode resamples")
+    )
+    cm.add_argument("--device", default="auto", help="torch device")
     rc = sub.add_parser(
         "reset-critic",
         help="measure a saved model with its critic kept and after a fresh critic + warm-up (the CFP route)",
         description="Where O2O and CFP fine-tuning would start from one saved model (docs/diagnostics.md).",
+        formatter_class=DefaultsHelpFormatter,
     )
     rc.add_argument("model", type=Path, help="saved model with a trained critic (.zip), e.g. an O2O model")
     rc.add_argument("--env", required=True, help="gymnasium env id the model acts in")
     rc.add_argument("--warmup-steps", type=int, required=True, help="warm-up updates of the fresh critic")
     rc.add_argument("--no-warmup-q-loss", action="store_true", help="warm up without the actor's Q-loss")
-    rc.add_argument("--episodes", type=int, default=20, help="episodes per route (default 20)")
-    rc.add_argument("--seed", type=int, default=0, help="seed of env, policy noise, bootstrap (default 0)")
+    add_deprecated(
+        rc, "--episodes", rc.add_argument("--eval-episodes", type=int, default=20, help="episodes per route")
+    )
+    rc.add_argument("--seed", type=int, default=0, help="seed of env, policy noise, bootstrap")
     rc.add_argument("--dataset", default=None, help="offline dataset id/path (default: the one the model names)")
     rc.add_argument("--out", type=Path, default=Path("results/diagnostics"), help="output folder")
     rc.add_argument("--tail-tol", type=float, default=0.05, help="truncation rule: gamma^remaining <= this")
     rc.add_argument("--min-remaining", type=int, default=None, help="truncation rule in steps (overrides)")
-    rc.add_argument("--bootstrap", type=int, default=1000, help="episode resamples (default 1000)")
-    rc.add_argument("--device", default="auto", help="torch device (default auto)")
+    add_deprecated(
+        rc, "--bootstrap", rc.add_argument("--n-bootstrap", type=int, default=1000, help="episode resamples")
+    )
+    rc.add_argument("--device", default="auto", help="torch device")
     tv = sub.add_parser(
         "toy-validation",
         help="validate the diagnostic on the toy MDP against the exact errors",
         description="Diagnostic vs exact errors of the O2O and CFP critics of the toy MDP (docs/diagnostics.md).",
+        formatter_class=DefaultsHelpFormatter,
     )
-    tv.add_argument("--seeds", type=int, default=5, help="toy seeds 0..n-1 (default 5)")
-    tv.add_argument("--episodes", type=int, default=200, help="diagnostic episodes per seed (default 200)")
-    tv.add_argument("--max-length", type=int, default=200, help="diagnostic episode cap (default 200)")
+    tv.add_argument("--seeds", type=int, default=5, help="toy seeds 0..n-1")
+    episodes = tv.add_argument("--eval-episodes", type=int, default=200, help="diagnostic episodes per seed")
+    add_deprecated(tv, "--episodes", episodes)
+    tv.add_argument("--max-length", type=int, default=200, help="diagnostic episode cap")
     tv.add_argument(
         "--config",
         choices=["validation", "paper-start", "paper-final"],
@@ -125,12 +141,12 @@ def main(argv: list[str] | None = None) -> int:
         result = critic_mismatch(
             model,
             args.env,
-            n_episodes=args.episodes,
+            n_episodes=args.eval_episodes,
             seed=args.seed,
             tail_tol=args.tail_tol,
             min_remaining=args.min_remaining,
             reference_steps=args.reference_steps,
-            n_bootstrap=args.bootstrap,
+            n_bootstrap=args.n_bootstrap,
         )
     except (ValueError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -152,12 +168,12 @@ def _reset_critic(args: argparse.Namespace) -> int:
             args.model,
             args.env,
             warmup_steps=args.warmup_steps,
-            n_episodes=args.episodes,
+            n_episodes=args.eval_episodes,
             seed=args.seed,
             warmup_q_loss=not args.no_warmup_q_loss,
             tail_tol=args.tail_tol,
             min_remaining=args.min_remaining,
-            n_bootstrap=args.bootstrap,
+            n_bootstrap=args.n_bootstrap,
             device=args.device,
             **kwargs,
         )
@@ -188,7 +204,9 @@ def _toy_validation(args: argparse.Namespace) -> int:
     record: dict[str, Any] = {"config": dataclasses.asdict(config), "seeds": []}
     first = None
     for seed in range(args.seeds):
-        validation, result = toy_validation(config, seed, args.episodes, args.max_length, diagnostic_seed=1000 + seed)
+        validation, result = toy_validation(
+            config, seed, args.eval_episodes, args.max_length, diagnostic_seed=1000 + seed
+        )
         first = first or (validation, result)
         row: dict[str, Any] = {"seed": seed, "rmse_all_edges": validation.rmse_all_edges, "critics": {}}
         for name in validation.table.estimates:

@@ -1,10 +1,10 @@
-"""Command line of the experiments layer.
+"""Run a grid of (algorithm x task x seed x setting) and report it as the paper does.
 
 Usage::
 
     python -m sb3_cfp.experiments run GRID.yml --out RESULTS_DIR [--backend local|ray] [--workers N]
-                                              [--ray-address ADDRESS]
-    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S]
+                                              [--ray-address ADDRESS] [--verbose 0|1]
+    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--n-bootstrap N] [--seed S]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
 
@@ -17,14 +17,29 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from sb3_cfp.cli import DefaultsHelpFormatter, add_deprecated, plain_text
+from sb3_cfp.experiments.report import DEFAULT_REPS
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_cfp.experiments",
-        description="Run a grid of (algorithm x task x seed x setting) and report it as the paper does.",
+        prog="sb3-cfp-experiments",
+        description=plain_text(__doc__),
+        formatter_class=DefaultsHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run (or continue) a grid into a results directory")
+
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text, formatter_class=DefaultsHelpFormatter)
+
+    def bootstrap_options(command_parser: argparse.ArgumentParser) -> None:
+        reps = command_parser.add_argument(
+            "--n-bootstrap", dest="reps", type=int, default=DEFAULT_REPS, metavar="N", help="bootstrap replications"
+        )
+        add_deprecated(command_parser, "--reps", reps)
+        command_parser.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
+
+    run = command("run", "run (or continue) a grid into a results directory")
     run.add_argument("grid", help="grid YAML file (see docs/experiments.md)")
     run.add_argument("--out", required=True, help="results directory (created; refused if it holds another grid)")
     run.add_argument(
@@ -50,24 +65,21 @@ def _parser() -> argparse.ArgumentParser:
         help="another results directory: its finished pretrained models with this grid's pretraining keys are "
         "copied in first, and their runs start from them",
     )
-    run.add_argument("--quiet", action="store_true", help="no progress lines")
-    report = sub.add_parser("report", help="write the tables and plots of a results directory")
+    verbose = run.add_argument("--verbose", type=int, choices=(0, 1), default=1, help="0: no progress lines")
+    add_deprecated(run, "--quiet", verbose, nargs=0, const=0)
+    report = command("report", "write the tables and plots of a results directory")
     report.add_argument("results", help="results directory")
     report.add_argument("--out", required=True, help="report directory")
-    report.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
-    report.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
-    compare = sub.add_parser(
-        "compare", help="set a number of grid A's runs against the same seeds of grid B (a control), paired"
-    )
+    bootstrap_options(report)
+    compare = command("compare", "set a number of grid A's runs against the same seeds of grid B (a control), paired")
     compare.add_argument("a", help="results directory A (e.g. the study)")
     compare.add_argument("b", help="results directory B (e.g. its control)")
     fields = "offline, start, online, offline_return, online_return or online@<steps>"
-    compare.add_argument("--field-a", default="online", help=f"number of A's runs: {fields} (default: online)")
-    compare.add_argument("--field-b", default="online", help="number of B's runs (default: online)")
+    compare.add_argument("--field-a", default="online", help=f"number of A's runs: {fields}")
+    compare.add_argument("--field-b", default="online", help="number of B's runs")
     compare.add_argument("--out", default=None, help="write the table (markdown) and FILE.json beside it")
-    compare.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
-    compare.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
-    show = sub.add_parser("show", help="list the runs of a grid and the offline phases they share")
+    bootstrap_options(compare)
+    show = command("show", "list the runs of a grid and the offline phases they share")
     show.add_argument("grid", help="grid YAML file")
     return parser
 
@@ -90,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 backend=args.backend,
                 workers=args.workers,
                 ray_address=args.ray_address,
-                printer=None if args.quiet else lambda line: print(line, flush=True),
+                printer=None if args.verbose == 0 else lambda line: print(line, flush=True),
                 pretrained_from=args.pretrained_from,
             )
             print(
@@ -101,25 +113,28 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"failed: {run_id}: {error}", file=sys.stderr)
             return 1 if summary.failed else 0
         if args.command == "report":
-            from sb3_cfp.experiments.report import DEFAULT_REPS, write_report
+            from sb3_cfp.experiments.report import write_report
 
-            report = write_report(args.results, args.out, reps=args.reps or DEFAULT_REPS, seed=args.seed)
+            report = write_report(args.results, args.out, reps=args.reps, seed=args.seed)
             print(
                 f"report of {len(report['tasks'])} tasks x {len(report['methods'])} methods written to {args.out} "
                 f"({len(report['missing_runs'])} runs unfinished)"
             )
+            if report["too_few_seeds"]:
+                print(f"warning: {report['too_few_seeds']}", file=sys.stderr)
             return 0
         if args.command == "compare":
             import json
             from pathlib import Path
 
-            from sb3_cfp.experiments.report import DEFAULT_REPS, compare_results, compare_table
+            from sb3_cfp.experiments.report import compare_results, compare_table, compare_too_few_seeds
 
-            comparison = compare_results(
-                args.a, args.b, args.field_a, args.field_b, reps=args.reps or DEFAULT_REPS, seed=args.seed
-            )
+            comparison = compare_results(args.a, args.b, args.field_a, args.field_b, reps=args.reps, seed=args.seed)
             table = compare_table(comparison)
             print(table)
+            few = compare_too_few_seeds(comparison)
+            if few:
+                print(f"warning: {few}", file=sys.stderr)
             if args.out:
                 out = Path(args.out)
                 out.parent.mkdir(parents=True, exist_ok=True)

@@ -38,6 +38,28 @@ from sb3_cfp import registry
 DEFAULT_REPS = 2000
 """Bootstrap replications (rliable's default is 50000; 2000 keeps a 28-task report to seconds)."""
 
+MIN_SEEDS_FOR_CI = 2
+"""Seeds a bootstrap over seeds needs for an interval: every resample of one seed is that seed, so its "CI" is the
+value itself ([x, x]), not an estimate of the uncertainty."""
+
+
+def too_few_seeds_note(cells: dict[str, int]) -> str | None:
+    """A warning naming the cells whose brackets are not confidence intervals (fewer than
+    :data:`MIN_SEEDS_FOR_CI` seeds), or None when every cell has enough.
+
+    :param cells: a cell's name (``"FQL on task"``) -> its number of seeds
+    """
+    few = [f"{name} ({n} seed{'s' if n != 1 else ''})" for name, n in cells.items() if n < MIN_SEEDS_FOR_CI]
+    if not few:
+        return None
+    where = "every cell" if len(few) == len(cells) else ", ".join(few)
+    return (
+        f"Too few seeds for a confidence interval: {where}. A bootstrap over one seed resamples that seed "
+        f"only, so its brackets are the value itself, not an uncertainty estimate; run at least {MIN_SEEDS_FOR_CI} "
+        "seeds (the paper runs 5)."
+    )
+
+
 DEFAULT_SEED = 0
 SEED_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return", "gain", "gain_start")
 """Per-seed numbers whose mean and CI the report gives per task and method: the success after the offline phase,
@@ -428,6 +450,13 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
         "performance_profiles": profiles,
         "probability_of_improvement": improvement,
         "differences": _differences(results, methods, reps, seed),
+        "too_few_seeds": too_few_seeds_note(
+            {
+                f"{_method_header(m)} on {task}": len(cells[m]["seeds"])
+                for task, cells in per_task.items()
+                for m in cells
+            }
+        ),
         "compute": _compute(results, methods),
         "missing_runs": results.missing,
     }
@@ -1044,6 +1073,15 @@ def compare_results(
     }
 
 
+def compare_too_few_seeds(comparison: dict[str, Any]) -> str | None:
+    """:func:`too_few_seeds_note` for the rows of :func:`compare_results`.
+
+    :param comparison: its return value
+    """
+    rows = comparison["rows"]
+    return too_few_seeds_note({f"{_method_header(r['method'])} on {r['task']}": len(r["seeds"]) for r in rows})
+
+
 def compare_table(comparison: dict[str, Any]) -> str:
     """The comparison of :func:`compare_results` as a markdown table (success rates in percent).
 
@@ -1078,6 +1116,9 @@ def compare_table(comparison: dict[str, Any]) -> str:
     ]
     unit = "success rate in %" if percent else "mean return"
     note = f"\n({unit}; mean over seeds [95% bootstrap CI over seeds, {comparison['bootstrap']['reps']} reps])\n"
+    few = compare_too_few_seeds(comparison)
+    if few:
+        note += f"\n**{few}**\n"
     title = f"# {a['grid']} ({a['field']}) against {b['grid']} ({b['field']}), seed by seed\n\n"
     return title + _markdown(header, rows) + note
 
@@ -1129,6 +1170,7 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         f"brackets: 95% percentile bootstrap CIs over seeds (rliable, {boot['reps']} replications, seed "
         f"{boot['seed']}).",
         "",
+        *([f"**{report['too_few_seeds']}**", ""] if report.get("too_few_seeds") else []),
         "## Success after offline pretraining → after online fine-tuning, per task",
         "",
         "▲ / ▼: the CFP variant's final-success CI lies entirely above / below that of its O2O sibling.",
