@@ -488,9 +488,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return summary
 
 
+def run_cli(argv: list[str] | None = None) -> int:
+    """The ``sb3-cfp-quickstart`` console script: :func:`main`, with exit status 0 when it finishes.
+
+    :param argv: command-line arguments (default: ``sys.argv[1:]``)
+    """
+    main(argv)
+    return 0
+
+
 def _ci(ci: tuple[float, float]) -> str:
     return f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_cli())
