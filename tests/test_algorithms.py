@@ -253,6 +253,21 @@ def test_deterministic_predict_is_deterministic_and_default_is_stochastic(key: s
     assert not np.allclose(s1, s2)  # the paper's protocol: noise is sampled
 
 
+@pytest.mark.parametrize("key", sorted(ALGORITHMS))
+def test_sb3s_deterministic_evaluation_warns_once(key: str) -> None:
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_cfp.common.policies import DeterministicActionWarning
+
+    model = make_model(key)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeterministicActionWarning)
+        evaluate_policy(model, PointEnv(max_steps=3), n_eval_episodes=1, deterministic=False)  # the paper's protocol
+    with pytest.warns(DeterministicActionWarning, match="not the policy the paper evaluates") as record:
+        evaluate_policy(model, PointEnv(max_steps=3), n_eval_episodes=2)  # SB3's default: deterministic=True
+    assert len([w for w in record if w.category is DeterministicActionWarning]) == 1  # once, not per step
+
+
 def test_predict_without_state_warns_once_for_chunks() -> None:
     model = make_model("qcfql")
     obs = np.zeros((1, 4), np.float32)

@@ -59,6 +59,23 @@ def split_net_arch(
     return actor, _widths("critic_arch", actor if critic_arch is None else critic_arch)
 
 
+class DeterministicActionWarning(UserWarning):
+    """``predict(deterministic=True)`` on a flow policy: a different policy from the one the paper evaluates.
+
+    Silence it with ``warnings.simplefilter("ignore", DeterministicActionWarning)`` where the deterministic policy is
+    what you want.
+    """
+
+
+DETERMINISTIC_MESSAGE = (
+    "predict(deterministic=True) acts with zero flow noise (QC: best of a fixed set of N noise draws), which is not "
+    "the policy the paper evaluates: its protocol samples the noise. SB3's evaluate_policy and EvalCallback pass "
+    "deterministic=True by default, and RL Zoo's enjoy unless --stochastic; pass deterministic=False (enjoy "
+    "--stochastic) to score the paper's policy. Training and the library's own evaluations are unaffected."
+)
+"""The text of the one-time :class:`DeterministicActionWarning`."""
+
+
 class FlowPolicy(BasePolicy):
     """Flow actor(s) + critic ensemble + target critic, with open-loop chunk execution in :meth:`predict`.
 
@@ -125,6 +142,7 @@ class FlowPolicy(BasePolicy):
         if optimizer_class is th.optim.Adam and "fused" not in self.optimizer_kwargs:
             self.optimizer_kwargs = {**self.optimizer_kwargs, "fused": True}
         self._warned_no_state = False
+        self._warned_deterministic = False
         self.obs_dim = int(observation_space.shape[0])
         self.primitive_action_dim = int(action_space.shape[0])
         self.chunk_dim = self.horizon * self.primitive_action_dim
@@ -227,9 +245,14 @@ class FlowPolicy(BasePolicy):
         :param state: the :class:`ActionQueue` returned by the previous call (None at the start)
         :param episode_start: (n_envs,) booleans; resets those envs' queues
         :param deterministic: the same action for the same observation (z = 0; QC scores a fixed set of N noise
-            draws). The paper's evaluation protocol is stochastic (``deterministic=False``)
+            draws). The paper's evaluation protocol is stochastic (``deterministic=False``); True warns once per
+            policy (:class:`DeterministicActionWarning`), since SB3's ``evaluate_policy`` / ``EvalCallback`` and
+            RL Zoo's ``enjoy`` pass it by default
         :return: (actions in the env's bounds, new state; None when ``horizon == 1``)
         """
+        if deterministic and not self._warned_deterministic:
+            warnings.warn(DETERMINISTIC_MESSAGE, DeterministicActionWarning, stacklevel=user_stacklevel())
+            self._warned_deterministic = True
         self.set_training_mode(False)
         obs_tensor, vectorized_env = self.obs_to_tensor(observation)
         obs_tensor = obs_tensor.float()  # e.g. OGBench declares float64 observations; the networks are float32
