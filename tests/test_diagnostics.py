@@ -378,17 +378,61 @@ def test_callback_with_cfp_phases_inside_learn() -> None:
     assert model.critic_reset_done and [h["timesteps"] for h in callback.history] == [10, 20]
 
 
-def test_bca_interval_reduces_to_percentile_without_skew_or_bias() -> None:
-    from sb3_cfp.diagnostics.core import confidence_interval
+def _episodes(n_episodes: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lengths = rng.integers(5, 30, size=n_episodes)
+    episode = np.repeat(np.arange(n_episodes), lengths)
+    g = rng.normal(size=episode.size) + 0.5 * np.repeat(rng.normal(size=n_episodes), lengths)
+    return episode, g, g + rng.normal(0.2, 0.8, size=episode.size)
 
-    boot = np.linspace(-1.0, 1.0, 2001)
-    jack = np.array([-0.1, 0.0, 0.1])
-    pct = confidence_interval(0.0, boot, jack, 0.95, "percentile")
-    assert confidence_interval(0.0, boot, jack, 0.95, "bca") == pytest.approx(pct)
-    assert pct == pytest.approx((-0.95, 0.95))
-    # Replicates mostly above the estimate (z0 < 0: the resampling is biased upward) move the interval down.
-    shifted = confidence_interval(-0.2, boot, jack, 0.95, "bca")
-    assert shifted[0] < pct[0] and shifted[1] < pct[1]
+
+def test_episode_bootstrap_matches_a_direct_resampling() -> None:
+    """Percentile CIs against a loop over materialised resamples of episodes (numpy means, scipy's spearmanr),
+    with other random draws: equal within Monte-Carlo error."""
+    from scipy import stats
+
+    from sb3_cfp.diagnostics.core import bootstrap_metrics
+
+    rng = np.random.default_rng(0)
+    episode, g, q = _episodes(30, rng)
+    table = bootstrap_metrics({"q": q}, g, episode, n_bootstrap=2000, rng=np.random.default_rng(1),
+                              interval="percentile")  # fmt: skip
+    by_episode = [np.flatnonzero(episode == e) for e in range(30)]
+    draws = {"bias": [], "spearman": []}
+    for _ in range(2000):
+        rows = np.concatenate([by_episode[e] for e in rng.integers(0, 30, size=30)])
+        draws["bias"].append(np.mean(q[rows] - g[rows]))
+        draws["spearman"].append(stats.spearmanr(q[rows], g[rows]).statistic)
+    for metric, values in draws.items():
+        estimate = table.estimates["q"][metric]
+        low, high = np.percentile(values, [2.5, 97.5])
+        width = high - low
+        assert abs(estimate.low - low) < 0.1 * width and abs(estimate.high - high) < 0.1 * width, metric
+
+
+def test_bca_and_percentile_agree_for_a_symmetric_statistic() -> None:
+    from sb3_cfp.diagnostics.core import bootstrap_metrics
+
+    episode, g, q = _episodes(60, np.random.default_rng(2))
+    bca, pct = (bootstrap_metrics({"q": q}, g, episode, n_bootstrap=2000, rng=np.random.default_rng(3), interval=i)
+                for i in ("bca", "percentile"))  # fmt: skip
+    b, p = bca.estimates["q"]["bias"], pct.estimates["q"]["bias"]
+    assert b.contains(b.value) and abs(b.low - p.low) < 0.1 * (p.high - p.low)
+    with pytest.raises(ValueError, match="interval must be one of"):
+        bootstrap_metrics({"q": q}, g, episode, interval="studentized")
+
+
+def test_spearman_undefined_on_some_resamples_still_gets_an_interval() -> None:
+    """Sparse returns: some resamples hold no success, so their returns are constant and Spearman is undefined
+    there; the interval comes from the resamples that define it."""
+    from sb3_cfp.diagnostics.core import bootstrap_metrics
+
+    rng = np.random.default_rng(4)
+    episode = np.repeat(np.arange(12), 10)
+    g = np.zeros(episode.size)
+    g[episode == 3] = np.linspace(1.0, 0.5, 10)  # one successful episode of twelve
+    q = g + rng.normal(0, 0.1, size=g.size)
+    estimate = bootstrap_metrics({"q": q}, g, episode, n_bootstrap=500, rng=rng).estimates["q"]["spearman"]
+    assert np.isfinite(estimate.low) and np.isfinite(estimate.high) and estimate.low <= estimate.high
 
 
 @pytest.mark.slow

@@ -30,20 +30,22 @@ discounting). Which pairs are used (:func:`pair_starts`):
 - ``spearman``: rank correlation of ``Q`` with ``G`` (average ranks for ties, which sparse rewards produce); also
   attenuated by return noise; NaN if either side is constant.
 
-**Confidence intervals**: bootstrap over *episodes* (pairs of one episode are correlated), with the same resamples
-for every critic so that differences between critics are paired; BCa intervals by default (percentile on request),
-since the per-episode contributions are skewed (a few long episodes carry many pairs).
+**Confidence intervals**: :func:`scipy.stats.bootstrap` over *episodes* (pairs of one episode are correlated), one
+statistic holding every metric of every critic so that all come from the same resamples and differences between
+critics are paired; BCa intervals by default (percentile on request), since the per-episode contributions are skewed
+(a few long episodes carry many pairs).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import statistics
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 METRICS = ("bias", "rmse", "spearman", "mse")
 """Metric names of :func:`point_metrics` and :func:`bootstrap_metrics`."""
@@ -211,7 +213,10 @@ def _weighted_pearson(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray
 def weighted_spearman(q: np.ndarray, g: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Spearman rank correlation under frequency weights, one value per weight row.
 
-    With unit weights this is :func:`scipy.stats.spearmanr` (average ranks for ties).
+    A bootstrap resample of episodes is the pairs with integer frequency weights. :func:`scipy.stats.spearmanr`
+    takes no weights (scipy 1.17), so the replicates use weighted average ranks instead of materialising every
+    resample; the result is ``spearmanr`` of the pairs repeated by their weights (tested), and with unit weights
+    ``spearmanr`` itself.
 
     :param q: (N,) values
     :param g: (N,) returns
@@ -237,21 +242,19 @@ def point_metrics(q: np.ndarray, g: np.ndarray) -> dict[str, float]:
         raise ValueError(f"q and g must be equal-length non-empty vectors, got {q.shape} and {g.shape}")
     err = q - g
     mse = float(np.mean(err**2))
-    rho = float(weighted_spearman(q, g, np.ones((1, q.shape[0])))[0])
-    return {"bias": float(np.mean(err)), "rmse": math.sqrt(mse), "spearman": rho, "mse": mse}
+    return {"bias": float(np.mean(err)), "rmse": math.sqrt(mse), "spearman": spearman(q, g), "mse": mse}
 
 
-def episode_counts(n_episodes: int, n_bootstrap: int, rng: np.random.Generator) -> np.ndarray:
-    """Bootstrap resamples of episodes as counts: row b says how often each episode is drawn.
+def spearman(q: np.ndarray, g: np.ndarray) -> float:
+    """:func:`scipy.stats.spearmanr` of ``q`` and ``g`` (average ranks for ties); NaN for fewer than 2 pairs or a
+    constant side, without scipy's warning.
 
-    :param n_episodes: number of episodes M
-    :param n_bootstrap: number of resamples B
-    :param rng: numpy generator
-    :return: (B, M) int counts, each row summing to M
+    :param q: (N,) values
+    :param g: (N,) returns
     """
-    draws = rng.integers(0, n_episodes, size=(n_bootstrap, n_episodes))
-    flat = (np.arange(n_bootstrap)[:, None] * n_episodes + draws).reshape(-1)
-    return np.bincount(flat, minlength=n_bootstrap * n_episodes).reshape(n_bootstrap, n_episodes)
+    if q.shape[0] < 2 or np.all(q == q[0]) or np.all(g == g[0]):
+        return math.nan
+    return float(stats.spearmanr(q, g).statistic)
 
 
 @dataclasses.dataclass
@@ -327,45 +330,20 @@ def _replicates(
     return out
 
 
-_NORMAL = statistics.NormalDist()
+INTERVALS: dict[str, str] = {"bca": "BCa", "percentile": "percentile"}
+"""Interval names of :func:`bootstrap_metrics` -> the ``method`` of :func:`scipy.stats.bootstrap`."""
 
 
-def confidence_interval(
-    point: float, boot: np.ndarray | None, jack: np.ndarray | None, confidence: float, method: str = "bca"
-) -> tuple[float, float]:
-    """A bootstrap CI from replicates: percentile, or BCa (bias-corrected and accelerated, Efron 1987).
+def episode_counts(resampled: np.ndarray, n_episodes: int) -> np.ndarray:
+    """Resamples of episode ids as counts: row r says how often each episode is in resample r.
 
-    BCa shifts the percentile levels by the bootstrap's median bias ``z0`` and by the skewness of the jackknife
-    replicates ``a``; it falls back to the percentile interval where ``z0`` is not finite.
-
-    :param point: the estimate on all data
-    :param boot: (B,) bootstrap replicates (NaN entries are ignored)
-    :param jack: (M,) leave-one-episode-out replicates (BCa only)
-    :param confidence: CI level
-    :param method: 'bca' or 'percentile'
-    :return: (low, high); NaN if there are no finite replicates
+    :param resampled: (R, m) episode ids 0..M-1 (a bootstrap resample, m = M, or a jackknife one, m = M - 1)
+    :param n_episodes: number of episodes M
+    :return: (R, M) int counts
     """
-    if method not in ("bca", "percentile"):
-        raise ValueError(f"interval must be 'bca' or 'percentile', got {method!r}")
-    if boot is None:
-        return math.nan, math.nan
-    boot = boot[np.isfinite(boot)]
-    if boot.size == 0 or not math.isfinite(point):
-        return math.nan, math.nan
-    alpha = (1.0 - confidence) / 2.0
-    levels = np.array([alpha, 1.0 - alpha])
-    if method == "bca" and jack is not None and np.all(np.isfinite(jack)):
-        below = (np.sum(boot < point) + 0.5 * np.sum(boot == point)) / boot.size
-        if 0.0 < below < 1.0:
-            z0 = _NORMAL.inv_cdf(below)
-            dev = jack.mean() - jack
-            denom = 6.0 * np.sum(dev**2) ** 1.5
-            accel = float(np.sum(dev**3) / denom) if denom > 0 else 0.0
-            levels = np.array(
-                [_NORMAL.cdf(z0 + (z0 + z) / (1.0 - accel * (z0 + z))) for z in (_NORMAL.inv_cdf(a) for a in levels)]
-            )
-    lo, hi = np.quantile(boot, np.clip(levels, 0.0, 1.0))
-    return float(lo), float(hi)
+    rows = resampled.shape[0]
+    flat = (np.arange(rows)[:, None] * n_episodes + resampled).reshape(-1)
+    return np.bincount(flat, minlength=rows * n_episodes).reshape(rows, n_episodes)
 
 
 def bootstrap_metrics(
@@ -392,9 +370,11 @@ def bootstrap_metrics(
     :param spearman_for: critics whose Spearman CI is bootstrapped (the costly part; default: all); the others get
         the point estimate and a NaN CI
     :param block: resamples processed at once by the rank computation (memory ~ block * N)
-    :param interval: 'bca' (default) or 'percentile' (:func:`confidence_interval`)
+    :param interval: 'bca' (default) or 'percentile', the method of :func:`scipy.stats.bootstrap`
     :return: the table; CIs are NaN with fewer than 2 episodes
     """
+    if interval not in INTERVALS:
+        raise ValueError(f"interval must be one of {sorted(INTERVALS)}, got {interval!r}")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
     if n_bootstrap < 1:
@@ -409,36 +389,27 @@ def bootstrap_metrics(
         if a not in values or b not in values:
             raise KeyError(f"gap {a!r} - {b!r} names a critic that is not measured ({names})")
     points = {name: point_metrics(arrays[name], returns) for name in names}
-    rng = np.random.default_rng() if rng is None else rng
     spearman_for = names if spearman_for is None else list(spearman_for)
-    boot: dict[str, dict[str, np.ndarray]] = {}
-    jack: dict[str, dict[str, np.ndarray]] = {}
+    layout = [(name, m) for name in names for m in METRICS if m != "spearman" or name in spearman_for]
+    layout += [((a, b), m) for a, b in gaps for m in METRICS if m != "spearman" or {a, b} <= set(spearman_for)]
+    intervals: dict[tuple[Any, str], tuple[float, float]] = {}
     if n_eps >= 2:
-        counts = episode_counts(n_eps, n_bootstrap, rng)
-        boot = _replicates(counts, arrays, returns, ep_index, spearman_for, block)
-        if interval == "bca":
-            leave_one_out = 1 - np.eye(n_eps, dtype=np.int64)
-            jack = _replicates(leave_one_out, arrays, returns, ep_index, spearman_for, block)
 
-    def ci(point: float, name: str | tuple[str, str], metric: str) -> tuple[float, float]:
-        if isinstance(name, tuple):
-            a, b = name
-            ba, bb = boot.get(a, {}).get(metric), boot.get(b, {}).get(metric)
-            ja, jb = jack.get(a, {}).get(metric), jack.get(b, {}).get(metric)
-            draws = None if ba is None or bb is None else ba - bb
-            loo = None if ja is None or jb is None else ja - jb
-        else:
-            draws, loo = boot.get(name, {}).get(metric), jack.get(name, {}).get(metric)
-        return confidence_interval(point, draws, loo, confidence, interval)
+        def replicates(resampled: np.ndarray, axis: int = -1) -> np.ndarray:
+            """Every metric of ``layout`` on each resample of episode ids (the last axis): (len(layout), ...)."""
+            ids = np.moveaxis(np.asarray(resampled, dtype=np.int64), axis, -1)
+            counts = episode_counts(ids.reshape(-1, ids.shape[-1]), n_eps)
+            reps = _replicates(counts, arrays, returns, ep_index, spearman_for, block)
+            rows = [reps[k][m] if isinstance(k, str) else reps[k[0]][m] - reps[k[1]][m] for k, m in layout]
+            return np.stack(rows).reshape(len(layout), *ids.shape[:-1])
 
-    estimates = {name: {m: Estimate(points[name][m], *ci(points[name][m], name, m)) for m in METRICS} for name in names}
-    gap_table: dict[str, dict[str, Estimate]] = {}
-    for a, b in gaps:
-        row = {}
-        for m in METRICS:
-            value = points[a][m] - points[b][m]
-            row[m] = Estimate(value, *ci(value, (a, b), m))
-        gap_table[f"{a} - {b}"] = row
+        intervals = _episode_bootstrap(replicates, n_eps, layout, n_bootstrap, confidence, interval, rng)
+
+    def estimate(point: float, key: Any, metric: str) -> Estimate:
+        return Estimate(point, *intervals.get((key, metric), (math.nan, math.nan)))
+
+    estimates = {name: {m: estimate(points[name][m], name, m) for m in METRICS} for name in names}
+    gap_table = {f"{a} - {b}": {m: estimate(points[a][m] - points[b][m], (a, b), m) for m in METRICS} for a, b in gaps}
     return MetricTable(
         estimates=estimates,
         gaps=gap_table,
@@ -446,6 +417,57 @@ def bootstrap_metrics(
         n_episodes=n_eps,
         return_std=float(np.std(returns)),
     )
+
+
+def _episode_bootstrap(
+    statistic: Any,
+    n_episodes: int,
+    layout: Sequence[tuple[Any, str]],
+    n_bootstrap: int,
+    confidence: float,
+    interval: str,
+    rng: np.random.Generator | None,
+) -> dict[tuple[Any, str], tuple[float, float]]:
+    """:func:`scipy.stats.bootstrap` over episode ids, every metric from the same resamples (paired).
+
+    Two cases where scipy alone gives NaN: a metric that is undefined on some resamples (Spearman where a resample's
+    values or returns are constant, as sparse rewards with few successes give) gets its interval from the resamples
+    on which it is defined (the percentile interval where BCa's leave-one-episode-out jackknife is undefined too);
+    a metric with the same value on every resample (the gap of two equal critics) gets that value as both bounds.
+
+    :param statistic: episode ids (..., m) -> the metrics of ``layout`` (len(layout), ...)
+    :param n_episodes: number of episodes M
+    :param layout: the (critic or gap, metric) of each output row
+    :param n_bootstrap: resamples
+    :param confidence: CI level
+    :param interval: a key of :data:`INTERVALS`
+    :param rng: the generator of the resamples
+    :return: (critic or gap, metric) -> (low, high); NaN where no resample defines the metric
+    """
+    options = dict(confidence_level=confidence, method=INTERVALS[interval], vectorized=True)
+    data = (np.arange(n_episodes),)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)  # undefined rows are handled below
+        result = stats.bootstrap(data, statistic, n_resamples=n_bootstrap, rng=rng, **options)
+        low, high = (np.atleast_1d(bound).astype(float) for bound in result.confidence_interval)
+        for row in np.flatnonzero(~(np.isfinite(low) & np.isfinite(high))):
+            defined = result.bootstrap_distribution[row]
+            defined = defined[np.isfinite(defined)]
+            if defined.size == 0:
+                continue
+            if np.all(defined == defined[0]):  # every resample gives one value (e.g. a gap of equal critics)
+                low[row] = high[row] = float(defined[0])
+                continue
+            only = dataclasses.replace(result, bootstrap_distribution=defined)
+            for method in dict.fromkeys((options["method"], "percentile")):  # BCa, then percentile if still NaN
+                one = stats.bootstrap(
+                    data, lambda ids, axis=-1, r=row: statistic(ids, axis)[r], n_resamples=0, bootstrap_result=only,
+                    **(options | {"method": method}),
+                )  # fmt: skip
+                low[row], high[row] = float(one.confidence_interval.low), float(one.confidence_interval.high)
+                if np.isfinite(low[row]) and np.isfinite(high[row]):
+                    break
+    return {key: (float(lo), float(hi)) for key, lo, hi in zip(layout, low, high)}
 
 
 def bias_by_time(q: np.ndarray, g: np.ndarray, time: np.ndarray, n_bins: int = 20) -> dict[str, list[float]]:
