@@ -7,7 +7,7 @@
    ``--preset lift``: 50 scripted demonstrations of robomimic's Lift task on robosuite, never MH);
 2. trains FQL (conventional O2O: actor and critic offline) and FQL_CFP (Critic-Free Pretraining: the BC flow
    actor offline, then a fresh critic with a short warm-up) on the same data, with the same budget and seed, in
-   two worker processes of one thread each (one per core);
+   worker processes of one thread each (``--workers``, by default one per algorithm; :mod:`sb3_cfp.parallel`);
 3. evaluates each with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes
    that start from the same initial states at every evaluation point) after the offline phase, after the CFP
    warm-up and every ``--eval-freq`` online steps, and prints each evaluation as it lands;
@@ -28,9 +28,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import multiprocessing
 import os
 import time
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ import numpy as np
 
 from sb3_cfp.cli import DefaultsHelpFormatter, StoreDict, add_deprecated, plain_text
 from sb3_cfp.common.stats import wilson_interval
+from sb3_cfp.parallel import process_pool
 
 ARMS: tuple[str, ...] = ("fql", "fql_cfp")
 """The two algorithms compared: FQL (conventional O2O) and FQL_CFP."""
@@ -430,44 +431,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "
         f"point; {'one after the other' if args.workers == 1 else f'{args.workers} at once, one thread each'}"
     )
-    context = multiprocessing.get_context("spawn")
-    workers = [context.Process(target=run_arm, args=(algo, settings, str(args.out)), name=algo) for algo in arms]
-    pending = list(workers)
-    running: list[Any] = []
     shown: dict[str, int] = {algo: 0 for algo in arms}
     last_status = 0.0
-    while pending or running:
-        while pending and len(running) < max(1, args.workers):
-            worker = pending.pop(0)
-            worker.start()
-            running.append(worker)
-        time.sleep(2.0)
-        for algo in arms:
-            records = _records(args.out, algo)
-            for record in records[shown[algo] :]:
-                print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
-                      f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
-            shown[algo] = len(records)
-        if time.time() - last_status > 60:
-            last_status = time.time()
-            for algo in arms:
-                status = args.out / algo / "status.json"
-                if status.is_file():
-                    try:
-                        s = json.loads(status.read_text())
-                    except json.JSONDecodeError:
-                        continue
-                    print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} "
-                          f"updates, {s['steps']} online steps", flush=True)  # fmt: skip
-        for worker in list(running):
-            if not worker.is_alive():
-                worker.join()
-                running.remove(worker)
-                if worker.exitcode != 0:
-                    for other in running + pending:
-                        if other.is_alive():
-                            other.terminate()
-                    raise RuntimeError(f"the {worker.name} worker failed (exit code {worker.exitcode}); see above")
+    with process_pool(args.workers) as pool:  # one single-threaded process per algorithm, ended with this one
+        futures = {pool.submit(run_arm, algo, settings, str(args.out)): algo for algo in arms}
+        running = set(futures)
+        while running:
+            finished, running = wait(running, timeout=2.0, return_when=FIRST_COMPLETED)
+            _print_new_evaluations(args.out, arms, shown, start)
+            if time.time() - last_status > 60:
+                last_status = time.time()
+                _print_status(args.out, arms, start)
+            for future in finished:
+                error = future.exception()
+                if error is not None:  # the other workers are stopped on the way out of the pool
+                    raise RuntimeError(f"the {futures[future]} worker failed: {error!r}") from error
     summary = summarise(args.out, arms)
     curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}")
     record = {"settings": settings, "arms": summary, "wall_time_s": time.time() - start}
@@ -486,6 +464,30 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print("  A rise during fine-tuning can come from the online data or from the extra updates alone: the control in "
           "docs/results.md spends the same updates on the offline data only.")  # fmt: skip
     return summary
+
+
+def _print_new_evaluations(out: Path, arms: tuple[str, ...], shown: dict[str, int], start: float) -> None:
+    """Print the evaluations written since the last call (``shown``: how many of each arm were printed)."""
+    for algo in arms:
+        records = _records(out, algo)
+        for record in records[shown[algo] :]:
+            print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
+                  f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
+        shown[algo] = len(records)
+
+
+def _print_status(out: Path, arms: tuple[str, ...], start: float) -> None:
+    """Print each arm's phase and counters from the status file its worker writes."""
+    for algo in arms:
+        status = out / algo / "status.json"
+        if not status.is_file():
+            continue
+        try:
+            s = json.loads(status.read_text())
+        except json.JSONDecodeError:  # a file being replaced right now
+            continue
+        print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} updates, "
+              f"{s['steps']} online steps", flush=True)  # fmt: skip
 
 
 def run_cli(argv: list[str] | None = None) -> int:

@@ -31,8 +31,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-SINGLE_THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-"""Set for every worker: each run is one process with one torch thread and one BLAS thread."""
+from sb3_cfp.parallel import SINGLE_THREAD_ENV
 
 EVALUATIONS_FORMAT = "sb3_cfp.experiments/evaluations/1"
 

@@ -14,23 +14,19 @@ schedules the dependency itself.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import os
-import signal
-import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
 from sb3_cfp.experiments.checkpoints import write_json
 from sb3_cfp.experiments.grid import Grid, describe_runs
-from sb3_cfp.experiments.jobs import SINGLE_THREAD_ENV, execute
+from sb3_cfp.experiments.jobs import execute
 from sb3_cfp.experiments.store import (
     StatusFile,
     claim,
@@ -41,6 +37,7 @@ from sb3_cfp.experiments.store import (
     read_status,
     run_dir,
 )
+from sb3_cfp.parallel import SINGLE_THREAD_ENV, new_process_pool, sigterm_raises, single_threaded_env, stop_workers
 
 BACKENDS: tuple[str, ...] = ("local", "ray", "serial")
 """``serial`` runs the jobs one after another in the calling process (for debugging and tests)."""
@@ -302,62 +299,6 @@ def run_serial(jobs: Sequence[Job], progress: Progress) -> None:
         progress.finish(results[job.job_id])
 
 
-def bind_to_driver(driver_pid: int, poll_s: float = 1.0) -> None:
-    """Pool initializer: a worker ends when its driver ends, however the driver ends (killed included).
-
-    Otherwise a killed driver leaves its workers running their jobs, and a new driver on the same results
-    directory (the lock died with the old one) would run the same jobs beside them. On Linux the kernel sends the
-    worker SIGTERM when its parent dies (``PR_SET_PDEATHSIG``); elsewhere a daemon thread watches the parent pid.
-
-    :param driver_pid: the pid of the driver process that created the pool
-    :param poll_s: seconds between parent checks of the fallback watcher
-    """
-    linux = sys.platform.startswith("linux")
-    if linux:
-        import ctypes
-
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
-    if os.getppid() != driver_pid:  # the driver died before the line above took effect
-        os._exit(1)
-    if not linux:
-
-        def watch() -> None:
-            while os.getppid() == driver_pid:
-                time.sleep(poll_s)
-            os.kill(os.getpid(), signal.SIGTERM)
-
-        threading.Thread(target=watch, name="driver-watch", daemon=True).start()
-
-
-def _stop_workers(pool: ProcessPoolExecutor, timeout_s: float = 10.0) -> None:
-    """Terminate a pool's running worker processes and wait for them (their jobs resume from checkpoints)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout_s)
-
-
-@contextlib.contextmanager
-def _sigterm_raises() -> Any:
-    """In the main thread, turn SIGTERM into ``SystemExit(143)`` so that the driver's cleanup runs."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        raise SystemExit(128 + signum)
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: float = 5.0) -> None:
     """Run the jobs in a pool of ``workers`` processes, each job once its dependency has finished (runs that can
     start go before pretraining jobs).
@@ -367,19 +308,9 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
     :param progress: the progress tracker
     :param poll_s: seconds between progress updates while nothing finishes
     """
-    import multiprocessing
-
-    os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers before they import numpy
     pending = {job.job_id: job for job in jobs}
     results: dict[str, dict[str, Any]] = {}
-    context = multiprocessing.get_context("spawn")
-
-    def new_pool() -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=bind_to_driver, initargs=(os.getpid(),)
-        )
-
-    pool = new_pool()
+    pool = new_process_pool(workers)
     futures: dict[Future, Job] = {}
 
     def submit_ready() -> None:
@@ -391,7 +322,7 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
             futures[pool.submit(execute, job.payload, dependency)] = job
             del pending[job.job_id]
 
-    with _sigterm_raises():
+    with single_threaded_env(), sigterm_raises():  # workers start single-threaded; SIGTERM runs the cleanup below
         try:
             submit_ready()
             while futures:
@@ -419,7 +350,7 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
                         else:
                             pending[job.job_id] = job
                     futures.clear()
-                    pool = new_pool()
+                    pool = new_process_pool(workers)
                 submit_ready()
                 progress.report()
             if pending:  # cannot happen with planned jobs: every dependency is a planned job
@@ -427,7 +358,7 @@ def run_local(jobs: Sequence[Job], workers: int, progress: Progress, poll_s: flo
         except BaseException:
             # Ctrl-C, SIGTERM or an error here: stop the running jobs (they resume from their checkpoints on the next
             # call) rather than leave them running without a driver
-            _stop_workers(pool)
+            stop_workers(pool)
             raise
         pool.shutdown(wait=True)
 
@@ -450,7 +381,7 @@ def run_ray(
         raise ImportError("the ray backend needs Ray: pip install 'sb3-cfp[experiments]'") from exc
     started_here = not ray.is_initialized()
     if started_here:
-        runtime_env = {"env_vars": dict(SINGLE_THREAD_ENV)}
+        runtime_env = {"env_vars": dict(SINGLE_THREAD_ENV)}  # Ray's workers: the same thread variables
         if address is not None:
             ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
         else:

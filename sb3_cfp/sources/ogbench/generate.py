@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import multiprocessing
 import os
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -28,10 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cfp.parallel import SINGLE_THREAD_ENV, process_pool
 from sb3_cfp.sources.ogbench.facts import DATA_DIR, DOMAINS, SPLITS, Domain, domain_of
-
-THREAD_ENV_VARS: tuple[str, ...] = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-"""BLAS thread variables pinned to 1 in generator workers (unpinned OpenBLAS threads spin and kill the speed-up)."""
 
 ORACLE_NOISE = 0.1
 ORACLE_NOISE_SMOOTHING = 0.5
@@ -247,7 +244,7 @@ _WORKER_COLLECTOR: PlayCollector | None = None
 
 def _init_worker(domain: str, max_episode_steps: int) -> None:
     global _WORKER_COLLECTOR
-    for var in THREAD_ENV_VARS:
+    for var in SINGLE_THREAD_ENV:  # unpinned OpenBLAS threads spin and kill the speed-up
         if os.environ.get(var) != "1":
             raise RuntimeError(f"generator worker started with {var}={os.environ.get(var)!r}; expected '1'")
     _WORKER_COLLECTOR = PlayCollector(domain, max_episode_steps)
@@ -257,21 +254,6 @@ def _collect_in_worker(job_and_seed: tuple[EpisodeJob, int]) -> tuple[dict[str, 
     if _WORKER_COLLECTOR is None:
         raise RuntimeError("generator worker was not initialised")
     return _WORKER_COLLECTOR.collect(*job_and_seed)
-
-
-@contextlib.contextmanager
-def pinned_blas_threads() -> Iterator[None]:
-    """Set the BLAS thread variables to 1 while the block runs (spawned workers inherit them), then restore."""
-    saved = {var: os.environ.get(var) for var in THREAD_ENV_VARS}
-    os.environ.update({var: "1" for var in THREAD_ENV_VARS})
-    try:
-        yield
-    finally:
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value
 
 
 def _iter_episodes(
@@ -286,12 +268,8 @@ def _iter_episodes(
         finally:
             collector.close()
         return
-    # 'spawn': fresh interpreters that read the pinned thread variables before numpy starts its BLAS threads.
-    context = multiprocessing.get_context("spawn")
-    with pinned_blas_threads():
-        pool = context.Pool(num_workers, initializer=_init_worker, initargs=(domain, max_episode_steps))
-    with pool:
-        yield from pool.imap(_collect_in_worker, [(job, seed) for job in jobs], chunksize=1)
+    with process_pool(num_workers, initializer=_init_worker, initargs=(domain, max_episode_steps)) as pool:
+        yield from pool.map(_collect_in_worker, [(job, seed) for job in jobs])
 
 
 class _SplitArrays:
