@@ -306,7 +306,8 @@ def test_cli_resume_with_i_after_sigkill_is_bit_identical(tmp_path: Path, ogbenc
     """A Zoo run killed in its offline phase and again in its warm-up, continued each time with ``-i`` from its
     newest phase checkpoint, ends with the parameters of the uninterrupted run (RL Zoo's ``--seed`` fixed)."""
     common = ["--algo", "fql_cfp", "--env", SMOKE_ENV, "-n", "20", "--eval-freq", "-1", "--save-freq", "5"]
-    common += ["--seed", "3", "-params", "phase_log_interval:5"]
+    # -params keeps the default entry's 40 + 20 phase updates, which -n 20 would otherwise scale to 8 + 4
+    common += ["--seed", "3", "-params", "phase_log_interval:5", "offline_steps:40", "warmup_steps:20"]
     straight = tmp_path / "straight"
     _cli("sb3_cfp.train", [*common, "-f", str(straight)], ogbench_data_dir)
     logs = tmp_path / "killed"
