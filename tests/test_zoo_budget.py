@@ -66,3 +66,14 @@ def test_n_without_an_online_update_is_refused(tmp_path: Path, ogbench_data_dir:
     assert "error: fql_cfp on cube-double-play-singletask-v0: 10 online steps with learning_starts 50 make no " \
            "online update" in proc.stderr  # fmt: skip
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("algo", ["fql_cfp", "qc", "qcfql_nstep_cfp"])
+def test_n_200_on_a_paper_entry_makes_updates_in_every_phase(algo: str) -> None:
+    from helpers import read_zoo_yaml
+
+    entry = read_zoo_yaml(algo)["cube-double-play-singletask-task2-v0"]
+    assert entry["learning_starts"] >= 200  # unscaled, -n 200 would make no online update
+    scaled = scale_phases(entry, 200)
+    check_online_updates(scaled["n_timesteps"], scaled["learning_starts"], algo)
+    assert scaled["offline_steps"] == 200 and scaled.get("warmup_steps", 1) >= 1
