@@ -2,10 +2,10 @@
 # how far does more offline training raise success, for O2O (actor + critic, FQL) and for CFP (behaviour cloning
 # and its one-step policy only, FQL-CFP)? The offline phase runs 40k updates with an evaluation every 5k updates
 # (evaluation.offline_every: the offline learning curve, pretrained/<key>/offline_curve.json). The runs then stop
-# after one online step: they exist only to record the curve's last point. Data: 200 play episodes of the scene
-# domain made with the scripted oracle of the ogbench package (seed 0; synthetic, not the official 1,000-episode
-# files). The paper's sparse reward for Scene, alpha 300, 2 x 128 networks, batch 128, the whole update compiled,
-# 3 seeds.
+# after one online step (and its one update): they exist only to record the curve's last point. Data: 200 play
+# episodes of the scene domain made with the scripted oracle of the ogbench package (seed 0; synthetic, not the
+# official 1,000-episode files). The paper's sparse reward for Scene, alpha 300, 2 x 128 networks, batch 128, the
+# whole update compiled, 3 seeds.
 #
 #   python -m sb3_cfp.sources.ogbench generate --env scene --num-episodes 200 --seed 0 --workers 1 \
 #       --out data/ogbench_play/scene
@@ -24,7 +24,7 @@ overrides:
   n_timesteps: 1
   batch_size: 128
   alpha: 300
-  learning_starts: 1   # the one online step makes no update
+  learning_starts: 0
   phase_log_interval: 5000
   compile_update: true
 algorithm_overrides:

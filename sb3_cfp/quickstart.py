@@ -7,13 +7,14 @@
    ``--preset lift``: 50 scripted demonstrations of robomimic's Lift task on robosuite, never MH);
 2. trains FQL (conventional O2O: actor and critic offline) and FQL_CFP (Critic-Free Pretraining: the BC flow
    actor offline, then a fresh critic with a short warm-up) on the same data, with the same budget and seed, in
-   two worker processes of one thread each (one per core);
+   worker processes of one thread each (``--workers``, by default one per algorithm; :mod:`sb3_cfp.parallel`);
 3. evaluates each with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes
    that start from the same initial states at every evaluation point) after the offline phase, after the CFP
-   warm-up and every ``--eval-every`` online steps, and prints each evaluation as it lands;
+   warm-up and every ``--eval-freq`` online steps, and prints each evaluation as it lands;
 4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals), ``summary.json`` and, per algorithm,
    ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
-   fine-tuning raised the success rate beyond the 95% intervals.
+   fine-tuning raised the success rate beyond the 95% intervals, measured from the end of pretraining (for CFP,
+   after its warm-up, so that the warm-up's own effect is not counted as fine-tuning gain).
 
 It is a demonstration sized for a 2-core CPU (about 10 minutes for ``cube``, the evaluation episodes included;
 25-40 minutes for ``lift``, most of it robosuite steps), not a reproduction of the paper's numbers (those need the
@@ -27,15 +28,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import multiprocessing
 import os
 import time
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sb3_cfp.cli import DefaultsHelpFormatter, StoreDict, add_deprecated, plain_text
 from sb3_cfp.common.stats import wilson_interval
+from sb3_cfp.parallel import process_pool
 
 ARMS: tuple[str, ...] = ("fql", "fql_cfp")
 """The two algorithms compared: FQL (conventional O2O) and FQL_CFP."""
@@ -249,23 +252,56 @@ def _describe(record: dict[str, Any]) -> str:
     return f"{k}/{n} = {k / max(n, 1):.2f} [95% CI {low:.2f}, {high:.2f}]"
 
 
+def pretrained_label(algo: str) -> str:
+    """The evaluation after which an arm's pretraining is over: ``after_warmup`` for CFP, ``after_offline`` for O2O.
+
+    CFP's warm-up is part of its pretraining (a fresh critic trained on the offline data), so its fine-tuning gain is
+    measured from after the warm-up; counting from after the offline phase would add the warm-up's own effect.
+
+    :param algo: the arm's RL Zoo key
+    """
+    from sb3_cfp import registry
+
+    return "after_warmup" if registry.entry(algo).paradigm == "cfp" else "after_offline"
+
+
+def curve_records(algo: str, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The evaluations on an arm's learning curve: from its end of pretraining (online step 0) on.
+
+    A CFP arm's ``after_offline`` point is drawn apart (hollow marker): its step-0 point is after the warm-up.
+
+    :param algo: the arm's RL Zoo key
+    :param records: the arm's evaluations, in order
+    """
+    if pretrained_label(algo) == "after_offline":
+        return list(records)
+    return [r for r in records if r["label"] != "after_offline"]
+
+
+def _counts(record: dict[str, Any]) -> dict[str, Any]:
+    k, n = int(sum(record["successes"])), len(record["successes"])
+    return {"successes": k, "episodes": n, "rate": k / n, "ci95": wilson_interval(k, n)}
+
+
 def summarise(out: Path, arms: tuple[str, ...]) -> dict[str, Any]:
-    """Per arm: the success after pretraining (after the warm-up for CFP too) and at the end, with Wilson CIs."""
+    """Per arm: the success at the end of pretraining (:func:`pretrained_label`: after the warm-up for CFP) and at
+    the end of fine-tuning, with Wilson CIs, and whether the final one is above the first beyond both intervals.
+
+    :param out: the job's output folder
+    :param arms: the arms' RL Zoo keys
+    """
     summary: dict[str, Any] = {}
     for algo in arms:
         records = _records(out, algo)
-        if not records:
+        label = pretrained_label(algo)
+        first = next((r for r in records if r["label"] == label), None)
+        if first is None:
             continue
-        first, last = records[0], records[-1]
-        k0, n0 = int(sum(first["successes"])), len(first["successes"])
-        k1, n1 = int(sum(last["successes"])), len(last["successes"])
-        ci0, ci1 = wilson_interval(k0, n0), wilson_interval(k1, n1)
+        start, final = _counts(first), _counts(records[-1])
         summary[algo] = {
-            "after_pretraining": {"successes": k0, "episodes": n0, "rate": k0 / n0, "ci95": ci0},
-            "final": {
-                "successes": k1, "episodes": n1, "rate": k1 / n1, "ci95": ci1, "online_steps": last["num_timesteps"]
-            },
-            "improved_beyond_ci": ci1[0] > ci0[1],
+            "after_pretraining": {**start, "label": label},
+            "final": {**final, "online_steps": records[-1]["num_timesteps"]},
+            "improved_beyond_ci": final["ci95"][0] > start["ci95"][1],
             "evaluations": [
                 {"label": r["label"], "online_steps": r["num_timesteps"], "successes": int(sum(r["successes"])),
                  "episodes": len(r["successes"])}
@@ -289,8 +325,8 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
         records = _records(out, algo)
         if not records:
             continue
-        offline = [r for r in records if r["label"] == "after_offline"]
-        curve = [r for r in records if r["label"] != "after_offline" or algo == "fql"]
+        curve = curve_records(algo, records)
+        offline = [r for r in records if r not in curve]
         steps = np.array([r["num_timesteps"] for r in curve], dtype=float)
         rates = np.array([np.mean(r["successes"]) for r in curve])
         cis = np.array([wilson_interval(int(sum(r["successes"])), len(r["successes"])) for r in curve])
@@ -312,25 +348,60 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     return path
 
 
+def _preset_defaults(field: str) -> str:
+    """``cube: 5000, lift: 10000``: a setting's value in each preset, for ``--help``."""
+    return ", ".join(f"{name}: {_shown(getattr(preset, field))}" for name, preset in sorted(PRESETS.items()))
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, dict):
+        return " ".join(f"{k}:{v}" for k, v in value.items()) or "none"
+    if isinstance(value, tuple):
+        return " ".join(map(str, value))
+    return str(value)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The job's argument parser: RL Zoo's names where RL Zoo has the setting (``-n``, ``--eval-freq``,
+    ``--eval-episodes``, ``--algo``, ``--env-kwargs key:value``, ``--seed``), the old names as deprecated aliases."""
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_cfp.quickstart", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="sb3-cfp-quickstart", description=plain_text(__doc__), formatter_class=DefaultsHelpFormatter
     )
     parser.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS), help="task, data and budget")
-    parser.add_argument("--env", default=None, help="env id (default: the preset's)")
-    parser.add_argument("--source", default=None, choices=list(SOURCES))
-    parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"))
-    for name in ("episodes", "offline-steps", "warmup-steps", "online-steps", "eval-every", "eval-episodes",
-                 "batch-size"):  # fmt: skip
-        parser.add_argument(f"--{name}", type=int, default=None, help="default: the preset's")
-    parser.add_argument("--alpha", type=float, default=None, help="default: the preset's")
-    parser.add_argument("--net-arch", type=int, nargs="+", default=None, help="hidden widths (default: the preset's)")
-    parser.add_argument("--noise", type=float, default=None, help="oracle noise of ogbench-demos (default: preset's)")
-    parser.add_argument("--env-kwargs", type=json.loads, default=None, help="JSON env arguments (default: preset's)")
-    parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=["fql", "fql_cfp", "qcfql", "qcfql_cfp"])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--sequential", action="store_true", help="run the algorithms one after the other")
-    parser.add_argument("--out", type=Path, default=Path("results/quickstart"))
+
+    def per_preset(*names: str, dest: str, text: str, old: str | None = None, **kwargs: Any) -> None:
+        help_text = f"{text} (default: the preset's; {_preset_defaults(dest)})"
+        action = parser.add_argument(*names, dest=dest, default=None, help=help_text, **kwargs)
+        if old is not None:
+            add_deprecated(parser, old, action)
+
+    per_preset("--env", dest="env", text="env id")
+    per_preset("--source", dest="source", text="how the data are made", choices=list(SOURCES))
+    parser.add_argument("--data-dir", type=Path, default=Path("data/quickstart"), help="where the data are kept")
+    per_preset("--num-episodes", dest="episodes", text="episodes (demos) to generate", old="--episodes", type=int,
+               metavar="N")  # fmt: skip
+    per_preset("--offline-steps", dest="offline_steps", text="offline updates", type=int, metavar="N")
+    per_preset("--warmup-steps", dest="warmup_steps", text="CFP warm-up updates", type=int, metavar="N")
+    per_preset("-n", "--n-timesteps", dest="online_steps", text="online env steps", old="--online-steps", type=int,
+               metavar="N")  # fmt: skip
+    per_preset("--eval-freq", dest="eval_every", text="online env steps between evaluations", old="--eval-every",
+               type=int, metavar="N")  # fmt: skip
+    per_preset("--eval-episodes", dest="eval_episodes", text="episodes per evaluation", type=int, metavar="N")
+    per_preset("--batch-size", dest="batch_size", text="minibatch size", type=int, metavar="N")
+    per_preset("--alpha", dest="alpha", text="FQL's distillation weight", type=float)
+    per_preset("--net-arch", dest="net_arch", text="hidden widths", type=int, nargs="+", metavar="WIDTH")
+    per_preset("--noise", dest="noise", text="oracle noise of ogbench-demos data", type=float)
+    per_preset("--env-kwargs", dest="env_kwargs", text="env arguments, as RL Zoo's", nargs="+", action=StoreDict,
+               metavar="KEY:VALUE")  # fmt: skip
+    algos = ["fql", "fql_cfp", "qcfql", "qcfql_cfp"]
+    arms = parser.add_argument("--algo", dest="arms", nargs="+", default=list(ARMS), choices=algos, metavar="ALGO",
+                               help=f"the algorithms compared, of {', '.join(algos)}")  # fmt: skip
+    add_deprecated(parser, "--arms", arms)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the data, the models and the evaluations")
+    workers = parser.add_argument("--workers", type=int, default=len(ARMS), metavar="N",
+                                  help="algorithms trained at once, one single-threaded process each")  # fmt: skip
+    add_deprecated(parser, "--sequential", workers, nargs=0, const=1)
+    parser.add_argument("--out", type=Path, default=Path("results/quickstart"), help="output folder")
     return parser
 
 
@@ -358,46 +429,23 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(
         f"[train] {' and '.join(arms)} on {args.env}: {args.offline_steps} offline updates, {args.warmup_steps} "
         f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "
-        f"point; {'one after the other' if args.sequential else 'in parallel, one thread each'}"
+        f"point; {'one after the other' if args.workers == 1 else f'{args.workers} at once, one thread each'}"
     )
-    context = multiprocessing.get_context("spawn")
-    workers = [context.Process(target=run_arm, args=(algo, settings, str(args.out)), name=algo) for algo in arms]
-    pending = list(workers)
-    running: list[Any] = []
     shown: dict[str, int] = {algo: 0 for algo in arms}
     last_status = 0.0
-    while pending or running:
-        while pending and (not running or not args.sequential):
-            worker = pending.pop(0)
-            worker.start()
-            running.append(worker)
-        time.sleep(2.0)
-        for algo in arms:
-            records = _records(args.out, algo)
-            for record in records[shown[algo] :]:
-                print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
-                      f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
-            shown[algo] = len(records)
-        if time.time() - last_status > 60:
-            last_status = time.time()
-            for algo in arms:
-                status = args.out / algo / "status.json"
-                if status.is_file():
-                    try:
-                        s = json.loads(status.read_text())
-                    except json.JSONDecodeError:
-                        continue
-                    print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} "
-                          f"updates, {s['steps']} online steps", flush=True)  # fmt: skip
-        for worker in list(running):
-            if not worker.is_alive():
-                worker.join()
-                running.remove(worker)
-                if worker.exitcode != 0:
-                    for other in running + pending:
-                        if other.is_alive():
-                            other.terminate()
-                    raise RuntimeError(f"the {worker.name} worker failed (exit code {worker.exitcode}); see above")
+    with process_pool(args.workers) as pool:  # one single-threaded process per algorithm, ended with this one
+        futures = {pool.submit(run_arm, algo, settings, str(args.out)): algo for algo in arms}
+        running = set(futures)
+        while running:
+            finished, running = wait(running, timeout=2.0, return_when=FIRST_COMPLETED)
+            _print_new_evaluations(args.out, arms, shown, start)
+            if time.time() - last_status > 60:
+                last_status = time.time()
+                _print_status(args.out, arms, start)
+            for future in finished:
+                error = future.exception()
+                if error is not None:  # the other workers are stopped on the way out of the pool
+                    raise RuntimeError(f"the {futures[future]} worker failed: {error!r}") from error
     summary = summarise(args.out, arms)
     curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}")
     record = {"settings": settings, "arms": summary, "wall_time_s": time.time() - start}
@@ -409,7 +457,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "rose beyond the 95% intervals" if row["improved_beyond_ci"] else "did not rise beyond the 95% intervals"
         )
         before, after = f"{a['successes']}/{a['episodes']} {_ci(a['ci95'])}", f"{f['successes']}/{f['episodes']}"
-        print(f"  {algo:<8} after pretraining {before} -> after {f['online_steps']} online steps {after} "
+        where = "after the warm-up" if a["label"] == "after_warmup" else "after pretraining"
+        print(f"  {algo:<8} {where} {before} -> after {f['online_steps']} online steps {after} "
               f"{_ci(f['ci95'])}: {verdict}")  # fmt: skip
     print(f"  curve: {curve}")
     print("  A rise during fine-tuning can come from the online data or from the extra updates alone: the control in "
@@ -417,9 +466,42 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return summary
 
 
+def _print_new_evaluations(out: Path, arms: tuple[str, ...], shown: dict[str, int], start: float) -> None:
+    """Print the evaluations written since the last call (``shown``: how many of each arm were printed)."""
+    for algo in arms:
+        records = _records(out, algo)
+        for record in records[shown[algo] :]:
+            print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
+                  f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
+        shown[algo] = len(records)
+
+
+def _print_status(out: Path, arms: tuple[str, ...], start: float) -> None:
+    """Print each arm's phase and counters from the status file its worker writes."""
+    for algo in arms:
+        status = out / algo / "status.json"
+        if not status.is_file():
+            continue
+        try:
+            s = json.loads(status.read_text())
+        except json.JSONDecodeError:  # a file being replaced right now
+            continue
+        print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} updates, "
+              f"{s['steps']} online steps", flush=True)  # fmt: skip
+
+
+def run_cli(argv: list[str] | None = None) -> int:
+    """The ``sb3-cfp-quickstart`` console script: :func:`main`, with exit status 0 when it finishes.
+
+    :param argv: command-line arguments (default: ``sys.argv[1:]``)
+    """
+    main(argv)
+    return 0
+
+
 def _ci(ci: tuple[float, float]) -> str:
     return f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_cli())
