@@ -22,12 +22,12 @@ python3 -m venv "$WORK/venv"
 # shellcheck disable=SC1091
 . "$WORK/venv/bin/activate"
 python -m pip install --quiet --upgrade pip
-python -m pip install --quiet torch==2.13.0   # the CPU build first; any other torch spec pulls CUDA wheels
+bash "$REPO/scripts/install_torch.sh"   # the CPU build first (SB3_CFP_TORCH_INDEX chooses where from)
 WHEEL="$(ls "$WORK"/dist/sb3_cfp-*.whl)"
 python -m pip install --quiet -c "$REPO/constraints.txt" "${WHEEL}[ogbench,zoo]"
 
 cd "$WORK"   # outside the checkout: only the installed package is importable
-export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 python - <<'PY'
 import sb3_cfp
 assert "site-packages" in sb3_cfp.__file__, sb3_cfp.__file__
