@@ -14,10 +14,10 @@ DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))  # document this checkout's sb3_cfp, not an installed copy
 
-# Autodoc imports every module; keep numerics single-threaded and MuJoCo headless while it does.
+# Autodoc imports every module; keep numerics single-threaded and MuJoCo without a renderer while it does.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MUJOCO_GL", "disable")  # nothing renders: no GL library needed
 
 from sb3_cfp.version import __version__  # noqa: E402
 

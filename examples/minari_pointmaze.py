@@ -13,7 +13,7 @@
 
 Run (about 1.5 minutes on one CPU core with the defaults)::
 
-    OMP_NUM_THREADS=1 MUJOCO_GL=egl python examples/minari_pointmaze.py --dataset-dir /tmp/minari_datasets
+    OMP_NUM_THREADS=1 python examples/minari_pointmaze.py --dataset-dir /tmp/minari_datasets
 
 The numbers are a smoke test with tiny budgets, not a benchmark.
 """
@@ -229,5 +229,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("MUJOCO_GL", "disable")  # nothing renders: no GL library needed
     sys.exit(main())

@@ -191,7 +191,6 @@ def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
     """One worker: train ``algo`` through its phases with evaluations; write its records into ``out/algo``."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import gymnasium as gym
     import torch as th
 
@@ -340,6 +339,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     :param argv: command-line arguments (default: ``sys.argv[1:]``)
     """
     args = build_parser().parse_args(argv)
+    # Nothing in this job renders: MuJoCo then needs no GL library (libEGL) and probes no display (GLFW warns).
+    os.environ.setdefault("MUJOCO_GL", "disable")
     preset = PRESETS[args.preset]
     for field in dataclasses.fields(Preset):
         if getattr(args, field.name, None) is None:

@@ -11,5 +11,5 @@ fi
 if ! python -c "import sphinx, furo, myst_parser, sphinx_autodoc_typehints" 2>/dev/null; then
   python -m pip install --quiet -c constraints.txt -e ".[docs]"
 fi
-export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 python -m sphinx -W --keep-going -b html docs docs/_build/html "$@"

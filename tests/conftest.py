@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 
 # Before numpy/torch/mujoco are imported: unpinned BLAS threads spin on small CPUs, and GLFW warns without a display.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
-os.environ.setdefault("MUJOCO_GL", "egl")
+try:  # EGL where the machine has it (the rendering tests use it), else no renderer: MUJOCO_GL=egl without libEGL
+    ctypes.CDLL("libEGL.so.1")  # makes `import mujoco` fail
+except OSError:
+    os.environ.setdefault("MUJOCO_GL", "disable")
+else:
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pathlib import Path  # noqa: E402
 

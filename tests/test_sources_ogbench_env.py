@@ -187,3 +187,26 @@ def test_registration_imports_no_simulator() -> None:
         "bad = [m for m in ('ogbench', 'mujoco', 'dm_control') if m in sys.modules]; assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+@pytest.mark.parametrize("domain", sorted(facts.DOMAINS))
+def test_env_creation_warns_nothing(domain: str) -> None:
+    """Making, vectorising, resetting and stepping each domain's env under warnings-as-errors."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        venv = DummyVecEnv([lambda: gymnasium.make(facts.task_id(domain, 1))])
+        venv.reset()
+        venv.step(np.zeros((1, 5), dtype=np.float32))
+        venv.close()
+
+
+def test_action_space_is_ogbenchs() -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        theirs = gymnasium.make(spec_id("cube-double")).unwrapped.action_space
+    assert caught, "ogbench builds its action space from float64 bounds without a warning now: drop the override"
+    assert theirs == ogb_envs.ACTION_SPACE
+    ours = gymnasium.make(TASK2).unwrapped
+    assert ours.action_space is ogb_envs.ACTION_SPACE and type(ours).__name__ == "CubeEnv"

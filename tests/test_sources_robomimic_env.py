@@ -204,3 +204,19 @@ def test_works_with_sb3_env_checker_and_vec_env() -> None:
     _, rewards, dones, infos = venv.step(np.zeros((1, 7), dtype=np.float32))
     assert rewards.tolist() == [-1.0] and dones.tolist() == [False] and infos[0]["is_success"] is False
     venv.close()
+
+
+@needs_robosuite
+@pytest.mark.parametrize("task", ["lift", "can", "square"])
+def test_env_creation_warns_nothing(task: str) -> None:
+    """Making, vectorising, resetting and stepping each task's env under warnings-as-errors."""
+    import warnings
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        venv = DummyVecEnv([lambda: gym.make(rme.env_id(task, "mh"))])
+        venv.reset()
+        venv.step(np.zeros((1, *venv.action_space.shape), dtype=np.float32))
+        venv.close()

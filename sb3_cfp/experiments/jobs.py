@@ -41,7 +41,7 @@ def single_threaded() -> None:
     """Limit this process to one torch thread and one BLAS thread (BLAS: effective if set before numpy loads)."""
     for var, value in SINGLE_THREAD_ENV.items():
         os.environ.setdefault(var, value)
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("MUJOCO_GL", "disable")  # jobs never render: no GL library needed, no display probed
     import torch as th
 
     th.set_num_threads(1)

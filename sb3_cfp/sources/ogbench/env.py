@@ -8,7 +8,9 @@ registration: cube-double 500, cube-triple / cube-quadruple 1000, scene 750, puz
   to ``"pre"`` (they describe s_t, like the offline labels). See seohongpark/ogbench#34 and ``docs/ogbench.md``.
 - the **sparse** transform (0 on full success, else -1), on by default for scene (the CFP paper) and for the
   ``<domain>-play-sparse-singletask-task<N>-v0`` ids;
-- ``info["is_success"]`` (a copy of ``info["success"]``) for SB3's ``EvalCallback``.
+- ``info["is_success"]`` (a copy of ``info["success"]``) for SB3's ``EvalCallback``;
+- an action space built once with float32 bounds (:func:`with_float32_actions`): ogbench's property builds a new
+  ``Box`` from float64 bounds on every access, and gymnasium warns about the cast each time.
 
 :func:`register_envs` registers every id with gymnasium through string entry points: registering imports neither
 ogbench nor mujoco.
@@ -16,9 +18,12 @@ ogbench nor mujoco.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from typing import Any
 
 import gymnasium
+import numpy as np
 
 from sb3_cfp.sources.ogbench.facts import (
     DEFAULT_SUCCESS_TIMING,
@@ -30,6 +35,22 @@ from sb3_cfp.sources.ogbench.facts import (
 from sb3_cfp.sources.wrappers import IsSuccessWrapper, SparseRewardWrapper
 
 ENTRY_POINT = "sb3_cfp.sources.ogbench.env:make_ogbench_env"
+
+ACTION_SPACE = gymnasium.spaces.Box(low=-1.0, high=1.0, shape=(5,), dtype=np.float32)
+"""The action space of every ogbench manipspace env (``ManipSpaceEnv.action_space``: [-1, 1]^5, float32)."""
+
+
+def _action_space(self: Any) -> gymnasium.spaces.Box:
+    return ACTION_SPACE
+
+
+@functools.cache
+def with_float32_actions(env_class: type[gymnasium.Env]) -> type[gymnasium.Env]:
+    """``env_class`` with :data:`ACTION_SPACE` as its action space, the same space built once from float32 bounds.
+
+    :param env_class: an ogbench manipspace env class (``CubeEnv``, ``PuzzleEnv``, ``SceneEnv``)
+    """
+    return type(env_class.__name__, (env_class,), {"action_space": property(_action_space)})
 
 
 def make_ogbench_env(
@@ -62,7 +83,11 @@ def make_ogbench_env(
     make_kwargs: dict[str, Any] = {"success_timing": success_timing, **kwargs}
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = max_episode_steps
-    env = gymnasium.make(parsed.ogbench_env_id, **make_kwargs)
+    spec = gymnasium.spec(parsed.ogbench_env_id)
+    env_class = spec.entry_point
+    if isinstance(env_class, str):
+        env_class = gymnasium.envs.registration.load_env_creator(env_class)
+    env = gymnasium.make(dataclasses.replace(spec, entry_point=with_float32_actions(env_class)), **make_kwargs)
     if use_sparse:
         env = SparseRewardWrapper(env)
     return IsSuccessWrapper(env)
