@@ -209,4 +209,5 @@ def test_action_space_is_ogbenchs() -> None:
     assert caught, "ogbench builds its action space from float64 bounds without a warning now: drop the override"
     assert theirs == ogb_envs.ACTION_SPACE
     ours = gymnasium.make(TASK2).unwrapped
-    assert ours.action_space is ogb_envs.ACTION_SPACE and type(ours).__name__ == "CubeEnv"
+    assert ours.action_space == theirs and type(ours).__name__ == "CubeEnv"
+    assert ours.action_space is not ours.action_space, "a new space at each access, as ogbench's"

@@ -103,9 +103,9 @@ class TaskDemoCollector:
     def __init__(
         self, env_id: str, noise: float, noise_smoothing: float = 0.5, max_episode_steps: int | None = None
     ) -> None:
-        import gymnasium
-        import ogbench.manipspace  # noqa: F401  (registers the ogbench envs)
         from ogbench.manipspace.oracles.plan.cube_plan import CubePlanOracle
+
+        from sb3_cfp.sources.ogbench.env import make_ogbench_base_env
 
         parsed = check_cube_task(env_id)
         if noise < 0:
@@ -114,7 +114,7 @@ class TaskDemoCollector:
         if limit < 2:
             raise ValueError(f"max_episode_steps must be >= 2, got {limit}")
         self.max_episode_steps = limit
-        self.env = gymnasium.make(
+        self.env = make_ogbench_base_env(
             parsed.ogbench_env_id, terminate_at_goal=False, max_episode_steps=limit, disable_env_checker=True
         )
         self.oracle = CubePlanOracle(env=self.env, noise=noise, noise_smoothing=noise_smoothing)

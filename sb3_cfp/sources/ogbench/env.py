@@ -41,16 +41,34 @@ ACTION_SPACE = gymnasium.spaces.Box(low=-1.0, high=1.0, shape=(5,), dtype=np.flo
 
 
 def _action_space(self: Any) -> gymnasium.spaces.Box:
-    return ACTION_SPACE
+    # A new space at each access, as ogbench's property makes: its unseeded sampler stays apart from SB3's.
+    return gymnasium.spaces.Box(low=ACTION_SPACE.low, high=ACTION_SPACE.high, dtype=np.float32)
 
 
 @functools.cache
 def with_float32_actions(env_class: type[gymnasium.Env]) -> type[gymnasium.Env]:
-    """``env_class`` with :data:`ACTION_SPACE` as its action space, the same space built once from float32 bounds.
+    """``env_class`` whose action space is :data:`ACTION_SPACE` built from float32 bounds, the same space without
+    gymnasium's warning about casting ogbench's float64 bounds.
 
     :param env_class: an ogbench manipspace env class (``CubeEnv``, ``PuzzleEnv``, ``SceneEnv``)
     """
     return type(env_class.__name__, (env_class,), {"action_space": property(_action_space)})
+
+
+def make_ogbench_base_env(ogbench_env_id: str, **kwargs: Any) -> gymnasium.Env:
+    """``gymnasium.make`` of one of ogbench's own ids (e.g. ``cube-double-singletask-task2-v0``, ``cube-double-v0``),
+    with the action space of :func:`with_float32_actions`.
+
+    :param ogbench_env_id: an id that ogbench registers
+    :param kwargs: forwarded to ``gymnasium.make`` (ogbench's env arguments, ``max_episode_steps``, ...)
+    """
+    import ogbench.manipspace  # noqa: F401  (registers the ogbench envs)
+
+    spec = gymnasium.spec(ogbench_env_id)
+    env_class = spec.entry_point
+    if isinstance(env_class, str):
+        env_class = gymnasium.envs.registration.load_env_creator(env_class)
+    return gymnasium.make(dataclasses.replace(spec, entry_point=with_float32_actions(env_class)), **kwargs)
 
 
 def make_ogbench_env(
@@ -83,11 +101,7 @@ def make_ogbench_env(
     make_kwargs: dict[str, Any] = {"success_timing": success_timing, **kwargs}
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = max_episode_steps
-    spec = gymnasium.spec(parsed.ogbench_env_id)
-    env_class = spec.entry_point
-    if isinstance(env_class, str):
-        env_class = gymnasium.envs.registration.load_env_creator(env_class)
-    env = gymnasium.make(dataclasses.replace(spec, entry_point=with_float32_actions(env_class)), **make_kwargs)
+    env = make_ogbench_base_env(parsed.ogbench_env_id, **make_kwargs)
     if use_sparse:
         env = SparseRewardWrapper(env)
     return IsSuccessWrapper(env)

@@ -154,14 +154,13 @@ class PlayCollector:
     """
 
     def __init__(self, domain: str, max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS) -> None:
-        import gymnasium
-        import ogbench.manipspace  # noqa: F401  (registers the ogbench envs)
+        from sb3_cfp.sources.ogbench.env import make_ogbench_base_env
 
         if max_episode_steps < 2:
             raise ValueError(f"max_episode_steps must be >= 2, got {max_episode_steps}")
         self.spec = DOMAINS[domain]
         self.max_episode_steps = max_episode_steps
-        self.env = gymnasium.make(
+        self.env = make_ogbench_base_env(
             f"{domain}-v0",
             terminate_at_goal=False,
             mode="data_collection",

@@ -153,10 +153,9 @@ def check_ogbench_file(path: Path, domain: str) -> int:
 @functools.lru_cache(maxsize=4)
 def _relabel_env(ogbench_env_id: str) -> Any:
     """A singletask env, only used by ogbench's ``relabel_dataset`` to read the task's targets (cached)."""
-    import gymnasium
-    import ogbench.manipspace  # noqa: F401  (registers the ogbench envs)
+    from sb3_cfp.sources.ogbench.env import make_ogbench_base_env
 
-    return gymnasium.make(ogbench_env_id, disable_env_checker=True)
+    return make_ogbench_base_env(ogbench_env_id, disable_env_checker=True)
 
 
 def _check_finite(path: Path, data: Mapping[str, np.ndarray], keys: Sequence[str]) -> None:
