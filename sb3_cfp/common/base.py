@@ -925,16 +925,14 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
     def _run_phase_updates(self, steps: int, progress_bar: bool | None) -> None:
         from sb3_cfp.common.callbacks import notify_phase_end
+        from sb3_cfp.common.progress import phase_banner, phase_bar
 
         phase = self.phase
         if steps > 0:
             self.ensure_offline_data()
             self._ensure_logger()
-        bar = None
-        if steps > 0 and (self.verbose >= 1 if progress_bar is None else progress_bar):
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=steps, desc=f"{type(self).__name__} {phase}", unit="upd", dynamic_ncols=True)
+            phase_banner(self, str(phase), steps)
+        bar = phase_bar(self, str(phase), steps, progress_bar)
         start, done = time.time(), 0
         while done < steps and not self._stop_requested:
             counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates

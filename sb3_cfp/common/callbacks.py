@@ -94,7 +94,7 @@ def reset_critic_and_warmup(
 
 
 def with_phase_callbacks(callback: MaybeCallback, paradigm: str, progress_bar: bool | None = None) -> CallbackList:
-    """The callbacks of ``learn()``: the phase runners first, then the user's callbacks.
+    """The callbacks of ``learn()``: the phase runners first, the online phase's banner, then the user's callbacks.
 
     An :class:`OfflinePhase` or :class:`ResetCriticAndWarmup` among ``callback`` replaces the default one (and keeps
     its settings); CFP gets a :class:`ResetCriticAndWarmup`, O2O none.
@@ -118,7 +118,24 @@ def with_phase_callbacks(callback: MaybeCallback, paradigm: str, progress_bar: b
     if paradigm == "cfp":
         warmup = next((c for c in user if isinstance(c, ResetCriticAndWarmup)), None)
         phases.append(warmup or ResetCriticAndWarmup(progress_bar=progress_bar))
-    return CallbackList(phases + [c for c in user if c not in phases])
+    return CallbackList([*phases, OnlineBanner(), *(c for c in user if c not in phases)])
+
+
+class OnlineBanner(BaseCallback):
+    """At training start, after the pre-online phases: the online phase's one-line banner (``verbose >= 1``).
+
+    It also makes the logger's tables print above SB3's live progress bar rather than into it
+    (:func:`~sb3_cfp.common.progress.print_above_bars`).
+    """
+
+    def _on_training_start(self) -> None:
+        from sb3_cfp.common.progress import phase_banner, print_above_bars
+
+        print_above_bars(self.model.logger)
+        phase_banner(self.model, "online", self.locals["total_timesteps"] - self.model.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 # ---------------------------------------------------------------------------------------------------------------------
