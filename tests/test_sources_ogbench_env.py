@@ -196,7 +196,7 @@ def test_env_creation_warns_nothing(domain: str) -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        venv = DummyVecEnv([lambda: gymnasium.make(facts.task_id(domain, 1))])
+        venv = DummyVecEnv([lambda: gymnasium.make(facts.task_id(domain, 1), render_mode="rgb_array")])
         venv.reset()
         venv.step(np.zeros((1, 5), dtype=np.float32))
         venv.close()

@@ -48,11 +48,14 @@ def _action_space(self: Any) -> gymnasium.spaces.Box:
 @functools.cache
 def with_float32_actions(env_class: type[gymnasium.Env]) -> type[gymnasium.Env]:
     """``env_class`` whose action space is :data:`ACTION_SPACE` built from float32 bounds, the same space without
-    gymnasium's warning about casting ogbench's float64 bounds.
+    gymnasium's warning about casting ogbench's float64 bounds, and whose metadata declare its ``rgb_array`` render.
 
     :param env_class: an ogbench manipspace env class (``CubeEnv``, ``PuzzleEnv``, ``SceneEnv``)
     """
-    return type(env_class.__name__, (env_class,), {"action_space": property(_action_space)})
+    # ogbench's render() returns an RGB array; its class declares no render mode, so gymnasium (and SB3, which
+    # makes envs from ids with render_mode="rgb_array") would warn.
+    metadata = {**env_class.metadata, "render_modes": ["rgb_array"]}
+    return type(env_class.__name__, (env_class,), {"action_space": property(_action_space), "metadata": metadata})
 
 
 def make_ogbench_base_env(ogbench_env_id: str, **kwargs: Any) -> gymnasium.Env:
