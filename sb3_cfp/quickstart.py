@@ -161,6 +161,24 @@ def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     raise ValueError(f"unknown data source {args.source!r}; expected one of {SOURCES}")
 
 
+def describe_data(source: str, episodes: int, noise: float) -> str:
+    """What the offline data are, for the curve's title: the data the job trained on, not the dataset that the env
+    id names.
+
+    :param source: ``robomimic-scripted``, ``ogbench-demos`` or ``ogbench`` (see :class:`Preset`)
+    :param episodes: episodes (demos) generated
+    :param noise: oracle noise of ``ogbench-demos``
+    """
+    descriptions = {
+        "robomimic-scripted": f"{episodes} scripted demos (synthetic, not MH)",
+        "ogbench-demos": f"{episodes} task-directed demos (scripted oracle, noise {noise:g}; synthetic)",
+        "ogbench": "OGBench play data",
+    }
+    if source not in descriptions:
+        raise ValueError(f"unknown data source {source!r}; expected one of {SOURCES}")
+    return descriptions[source]
+
+
 def build_model(algo: str, settings: dict[str, Any]) -> Any:
     """The model of one arm, from the job's settings (seeded: the same settings give the same initial weights).
 
@@ -281,6 +299,8 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sb3_cfp.common.figures import save_figure
+
     colors = {"fql": "#d95f02", "fql_cfp": "#1b9e77"}
     names = {"fql": "FQL (O2O)", "fql_cfp": "FQL_CFP (CFP)"}
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -306,7 +326,7 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     ax.legend(loc="upper left")
     fig.tight_layout()
     path = out / "learning_curve.png"
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -400,7 +420,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                             other.terminate()
                     raise RuntimeError(f"the {worker.name} worker failed (exit code {worker.exitcode}); see above")
     summary = summarise(args.out, arms)
-    curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}")
+    data = describe_data(args.source, args.episodes, args.noise)
+    curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}\nfrom {data}")
     record = {"settings": settings, "arms": summary, "wall_time_s": time.time() - start}
     (args.out / "summary.json").write_text(json.dumps(record, indent=2))
     print(f"\n[done] {time.time() - start:.0f} s; outputs in {args.out} (learning_curve.png, summary.json)")

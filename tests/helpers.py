@@ -118,3 +118,39 @@ def zoo_policy_kwargs(value: Any) -> dict[str, Any]:
     call = ast.parse(value, mode="eval").body
     assert isinstance(call, ast.Call) and getattr(call.func, "id", None) == "dict", value
     return {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
+
+
+def record_saved_figures(monkeypatch: Any) -> list[dict[str, Any]]:
+    """From now on in the test, note each saved matplotlib figure's resolution, width in pixels and smallest font.
+
+    :param monkeypatch: pytest's fixture (the recording ends with the test)
+    :return: the list the notes are appended to (``dpi``, ``width_px``, ``height_px``, ``min_font_pt``, ``titles``)
+    """
+    import matplotlib.figure
+    import matplotlib.text
+
+    saved: list[dict[str, Any]] = []
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(fig: Any, *args: Any, **kwargs: Any) -> Any:
+        dpi = kwargs.get("dpi") or fig.dpi
+        texts = [t for t in fig.findobj(matplotlib.text.Text) if t.get_visible() and t.get_text().strip()]
+        width, height = fig.get_size_inches()
+        saved.append(
+            {"dpi": dpi, "width_px": width * dpi, "height_px": height * dpi,
+             "min_font_pt": min(t.get_fontsize() for t in texts), "titles": [ax.get_title() for ax in fig.axes]}
+        )  # fmt: skip
+        return original(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    return saved
+
+
+def assert_readable(saved: list[dict[str, Any]], count: int) -> None:
+    """``count`` figures were saved, each at >= 150 dpi, >= 900 px wide, with no text under 10 pt."""
+    from sb3_cfp.common.figures import DPI, MIN_FONT_PT
+
+    assert len(saved) == count, saved
+    for figure in saved:
+        assert figure["dpi"] >= DPI >= 150 and figure["width_px"] >= 900, figure
+        assert figure["min_font_pt"] >= MIN_FONT_PT >= 10, figure

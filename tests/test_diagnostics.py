@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from helpers import PointEnv, make_dataset
+from helpers import PointEnv, assert_readable, make_dataset, record_saved_figures
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_cfp import ALGORITHMS
@@ -273,7 +273,8 @@ def point_env_id() -> str:
     return env_id
 
 
-def test_cli_writes_json_and_png(tmp_path, point_env_id, capsys) -> None:
+def test_cli_writes_json_and_png(tmp_path, point_env_id, capsys, monkeypatch) -> None:
+    figures = record_saved_figures(monkeypatch)
     model = ready(tiny_model("fql"))
     path = tmp_path / "fql.zip"
     model.save(path)
@@ -287,6 +288,7 @@ def test_cli_writes_json_and_png(tmp_path, point_env_id, capsys) -> None:
     assert record["settings"]["algorithm"] == "FQL" and record["settings"]["env"] == point_env_id
     assert record["metrics"]["n_episodes"] >= 1 and "critic" in record["metrics"]["critics"]
     assert (out / "critic_mismatch.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_readable(figures, 1)
     # With a reference critic: the offline data come from --dataset (in-memory datasets are not saved).
     data_path = tmp_path / "point.npz"
     make_dataset(4).save_npz(data_path)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_readable, record_saved_figures
 from scipy import stats
 
 from sb3_cfp.experiments.checkpoints import write_json
@@ -60,7 +61,8 @@ def _runs(truth: dict, algo: str, task: str) -> list[dict]:
     return sorted((r for r in truth.values() if r["algo"] == algo and r["env_id"] == task), key=lambda r: r["seed"])
 
 
-def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
+def test_report_numbers_match_a_direct_computation(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = record_saved_figures(monkeypatch)
     truth = fake_results(tmp_path / "res", [0, 1], np.random.default_rng(0))
     report = write_report(tmp_path / "res", tmp_path / "rep", reps=500)
     assert report["methods"] == ["fql", "fql_cfp"] and report["tasks"] == TASKS
@@ -129,6 +131,7 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path) -> None:
     assert "\\rightarrow" in (tmp_path / "rep" / "per_task.tex").read_text()
     for name in ("curves_per_task.png", "curves_aggregate.png", "performance_profile.png"):
         assert (tmp_path / "rep" / name).stat().st_size > 1000
+    assert_readable(figures, 3)
     assert json.loads((tmp_path / "rep" / "report.json").read_text())["per_task"] == report["per_task"]
 
 

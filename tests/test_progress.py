@@ -7,10 +7,10 @@ import sys
 
 import pytest
 import stable_baselines3.common.callbacks as sb3_callbacks
+from helpers import make_model
 from stable_baselines3.common.utils import configure_logger
 
 from sb3_cfp.common import progress
-from tests.helpers import make_model
 
 
 @pytest.mark.parametrize("key", ["fql", "fql_cfp"])

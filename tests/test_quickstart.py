@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch as th
+from helpers import assert_readable, record_saved_figures
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, main
+from sb3_cfp.quickstart import build_model, describe_data, main
 
 
-def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
+def test_quickstart_tiny(ogbench_data_dir, tmp_path, monkeypatch) -> None:
     out = tmp_path / "qs"
+    figures = record_saved_figures(monkeypatch)
     summary = main(
         [
             "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
@@ -37,6 +40,8 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
         assert isinstance(row["improved_beyond_ci"], bool)
     assert json.loads((out / "summary.json").read_text())["arms"].keys() == {"fql", "fql_cfp"}
     assert (out / "learning_curve.png").stat().st_size > 5000
+    assert_readable(figures, 1)
+    assert figures[0]["titles"] == ["fql vs fql_cfp on cube-double-play-singletask-task2-v0\nfrom OGBench play data"]
     # the offline phase changed the actor: the saved one differs from the same seeded initialisation
     settings = json.loads((out / "summary.json").read_text())["settings"]
     initial = build_model("fql_cfp", settings)
@@ -63,3 +68,10 @@ def test_quickstart_makes_task_demos_once(tmp_path, capsys) -> None:
     assert settings["dataset_kwargs"] == {"dataset_dir": str(folder)} and settings["alpha"] == 300.0
     main(argv)  # the second run reuses the data
     assert "using the demonstrations in" in capsys.readouterr().out
+
+
+def test_titles_name_the_data() -> None:
+    assert describe_data("ogbench-demos", 100, 0.1) == "100 task-directed demos (scripted oracle, noise 0.1; synthetic)"
+    assert "not MH" in describe_data("robomimic-scripted", 50, 0.1)
+    with pytest.raises(ValueError, match="unknown data source 'minari'"):
+        describe_data("minari", 1, 0.0)

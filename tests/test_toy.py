@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from helpers import assert_readable, record_saved_figures
 
 from sb3_cfp.toy.__main__ import main as toy_main
 from sb3_cfp.toy.experiment import (
@@ -308,7 +309,8 @@ def test_o2o_and_cfp_see_identical_minibatches_and_noise() -> None:
         assert np.all(np.isfinite(edge_values(PAPER_MDP, q)))
 
 
-def test_json_record_and_cli(tmp_path) -> None:
+def test_json_record_and_cli(tmp_path, monkeypatch) -> None:
+    figures = record_saved_figures(monkeypatch)
     result = run_seed(QUICK_CONFIG, seed=0)
     record = results_to_json(QUICK_CONFIG, [result, result], seconds=1.0)
     text = json.dumps(record, allow_nan=False)
@@ -324,5 +326,6 @@ def test_json_record_and_cli(tmp_path) -> None:
     assert toy_main(["--seeds", "2", "--quick", "--out", str(out)]) == 0
     for name in ("toy_results.json", "rmse_curves.png", "q_heatmaps.png", "mdp_graph.png"):
         assert (out / name).stat().st_size > 0
+    assert_readable(figures, 3)
     cli = json.loads((out / "toy_results.json").read_text())
     assert cli["settings"]["seeds"] == [0, 1] and len(cli["runs"]) == 2

@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sb3_cfp.common.figures import save_figure  # noqa: E402
 from sb3_cfp.diagnostics.core import bias_by_time  # noqa: E402
 
 if TYPE_CHECKING:
@@ -47,19 +48,18 @@ def plot_result(result: CriticMismatchResult, path: Path) -> Path:
     ax_scatter.plot([lo, hi], [lo, hi], color="black", lw=0.8, ls="--", label="Q = G")
     ax_scatter.set_xlabel("Monte-Carlo return G")
     ax_scatter.set_ylabel("critic Q")
-    ax_scatter.legend(fontsize=7, loc="best")
+    ax_scatter.legend(loc="best")
     ax_time.axhline(0.0, color="black", lw=0.8, ls="--")
     ax_time.set_xlabel("chunk start step in the episode")
     ax_time.set_ylabel("mean Q - G")
-    ax_time.legend(fontsize=7, loc="best")
+    ax_time.legend(loc="best")
     s = result.settings
     fig.suptitle(
         f"{s['algorithm']} ({s['phase']}) on {s['env']}: {result.table.n_episodes} episodes, "
         f"{result.table.n_pairs} pairs; verdict {result.recommendation.verdict}",
-        fontsize=10,
     )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     return path

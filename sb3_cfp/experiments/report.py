@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp import registry
+from sb3_cfp.common.figures import DPI
 
 DEFAULT_REPS = 2000
 """Bootstrap replications (rliable's default is 50000; 2000 keeps a 28-task report to seconds)."""
@@ -738,7 +739,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
+def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
     """Success vs online steps per task (mean over seeds, 95% CI band), one panel per task.
 
     :param report: the result of :func:`analyse`
@@ -765,10 +766,10 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
                 ax=ax,
                 xlabel="online env steps",
                 ylabel="success rate",
-                labelsize="small",
-                ticklabelsize="small",
+                labelsize="medium",
+                ticklabelsize="medium",
             )
-        ax.set_title(task, fontsize="small")
+        ax.set_title(task)
         ax.set_ylim(-0.02, 1.02)
     for ax in list(axes.flat)[len(tasks) :]:
         ax.axis("off")
@@ -778,7 +779,7 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
     plt.close(fig)
 
 
-def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[str] | None = None, dpi: int = 80):
+def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[str] | None = None, dpi: int = DPI):
     """IQM success across tasks vs online steps, with stratified-bootstrap 95% CI bands.
 
     :param report: the result of :func:`analyse`
@@ -803,7 +804,7 @@ def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[
             xlabel="online env steps",
             ylabel=f"IQM success ({len(report['aggregate_tasks'])} tasks)",
             labelsize="medium",
-            ticklabelsize="small",
+            ticklabelsize="medium",
         )
     ax.set_ylim(-0.02, 1.02)
     _axis_legend(ax, methods, _colors(report["methods"]), [_method_header(m) for m in methods])
@@ -812,7 +813,7 @@ def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[
     plt.close(fig)
 
 
-def plot_profiles(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
+def plot_profiles(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
     """rliable performance profiles of the final success rate.
 
     :param report: the result of :func:`analyse`
@@ -839,7 +840,7 @@ def plot_profiles(report: dict[str, Any], path: Path, dpi: int = 80) -> None:
     plt.close(fig)
 
 
-def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) -> None:
+def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = DPI) -> None:
     """One algorithm's settings: IQM curves across tasks (left) and final IQM with 95% CI per setting (right).
 
     :param report: the result of :func:`analyse`
@@ -865,7 +866,7 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) 
             xlabel="online env steps",
             ylabel="IQM success",
             labelsize="medium",
-            ticklabelsize="small",
+            ticklabelsize="medium",
         )
     left.set_ylim(-0.02, 1.02)
     _axis_legend(left, methods, colors, [_setting_name(m) for m in methods])
@@ -876,7 +877,7 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = 80) 
     high = np.array([p["ci"][1] for p in points]) - centre
     for i, method in enumerate(methods):
         right.errorbar(centre[i], y[i], xerr=[[low[i]], [high[i]]], fmt="o", color=colors[method], capsize=4, lw=2)
-    right.set_yticks(y, [_setting_name(m) for m in methods], fontsize="small")
+    right.set_yticks(y, [_setting_name(m) for m in methods], fontsize="medium")
     right.set_ylim(-0.5, len(methods) - 0.5)
     right.set_xlim(-0.02, 1.02)
     right.set_xlabel("final IQM success (95% CI)")
@@ -897,7 +898,7 @@ def _axis_legend(ax: Any, methods: Sequence[str], colors: dict[str, Any], labels
     from matplotlib.lines import Line2D
 
     handles = [Line2D([0], [0], color=colors[m], lw=2) for m in methods]
-    ax.legend(handles, labels, fontsize="small", loc="best")
+    ax.legend(handles, labels, fontsize="medium", loc="best")
 
 
 def _legend(fig: Any, methods: Sequence[str], columns: int = 4) -> int:
@@ -907,7 +908,7 @@ def _legend(fig: Any, methods: Sequence[str], columns: int = 4) -> int:
     colors = _colors(methods)
     handles = [Line2D([0], [0], color=colors[m], lw=2) for m in methods]
     ncol = max(1, min(columns, len(methods)))
-    fig.legend(handles, [_method_header(m) for m in methods], loc="upper center", ncol=ncol, fontsize="small")
+    fig.legend(handles, [_method_header(m) for m in methods], loc="upper center", ncol=ncol, fontsize="medium")
     return math.ceil(len(methods) / ncol)
 
 
@@ -1083,7 +1084,7 @@ def compare_table(comparison: dict[str, Any]) -> str:
 
 
 def write_report(
-    results_dir: str | Path, out: str | Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED, dpi: int = 80
+    results_dir: str | Path, out: str | Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED, dpi: int = DPI
 ) -> dict[str, Any]:
     """Write the report of a results directory into ``out`` (created; existing report files are replaced).
 

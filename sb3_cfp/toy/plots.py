@@ -22,6 +22,7 @@ from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
 from matplotlib.patches import FancyArrowPatch  # noqa: E402
 from scipy.stats import t as student_t  # noqa: E402
 
+from sb3_cfp.common.figures import save_figure  # noqa: E402
 from sb3_cfp.toy.mdp import BAD_TERMINAL, CANVAS_SIDE, GOOD_TERMINAL, ToyMDP  # noqa: E402
 
 #: Light gray (similar) to dark blue (different), as the paper's difference maps.
@@ -52,7 +53,7 @@ def plot_rmse_curves(steps: list[int], rmse: dict[str, np.ndarray], path: Path, 
     :param path: output PNG
     :param title: figure title
     """
-    fig, ax = plt.subplots(figsize=(6.0, 4.0), dpi=150)
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
     for name, label in (("o2o", "O2O (critic from $\\phi_{off}$)"), ("cfp", "CFP (critic from $\\phi_{init}$)")):
         curves = np.asarray(rmse[name])
         mean, half = mean_and_ci95(curves)
@@ -66,7 +67,7 @@ def plot_rmse_curves(steps: list[int], rmse: dict[str, np.ndarray], path: Path, 
     ax.set_title(title or "Toy MDP: critic error during online fine-tuning (mean, 95% CI)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -79,9 +80,9 @@ def _heatmap(
     ax.set_xticks(range(n))
     ax.set_yticks(range(n))
     ax.tick_params(labelsize=6)
-    ax.set_xlabel("destination $s'$", fontsize=8)
-    ax.set_ylabel("state $s$", fontsize=8)
-    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("destination $s'$")
+    ax.set_ylabel("state $s$")
+    ax.set_title(title)
     return image
 
 
@@ -108,7 +109,7 @@ def plot_q_heatmaps(
         "|CFP - $Q^{\\hat\\pi_{on}}$|": np.abs(q_cfp - q_on),
     }
     dmax = float(np.nanmax([np.nanmax(d) for d in diffs.values()]))
-    fig, axes = plt.subplots(2, 4, figsize=(17.0, 8.0), dpi=120, layout="constrained")
+    fig, axes = plt.subplots(2, 4, figsize=(17.0, 8.0), layout="constrained")
     left = [
         ("offline target $Q^{\\hat\\pi_{off}}$", q_off),
         ("online target $Q^{\\hat\\pi_{on}}$", q_on),
@@ -125,7 +126,7 @@ def plot_q_heatmaps(
     fig.colorbar(d_image, ax=axes[:, 2:].ravel().tolist(), shrink=0.8, label="absolute difference")
     fig.suptitle(f"Toy MDP Q(s, s') on the valid edges (seed {seed}); white: no edge")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -142,7 +143,7 @@ def plot_mdp_graph(mdp: ToyMDP, path: Path) -> None:
     :param path: output PNG
     """
     costs = dict(mdp.edge_costs)
-    fig, ax = plt.subplots(figsize=(7.5, 7.5), dpi=150)
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
     for s, s_next in mdp.edges:
         s, s_next = int(s), int(s_next)
         start, end = _canvas_xy(s), _canvas_xy(s_next)
@@ -170,7 +171,7 @@ def plot_mdp_graph(mdp: ToyMDP, path: Path) -> None:
             u = 0.5
             lx, ly = ((1 - u) ** 2 * start[i] + 2 * (1 - u) * u * control[i] + u**2 * end[i] for i in (0, 1))
             label_box = {"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8}
-            ax.text(lx, ly, f"{cost:+.2f}", fontsize=7, color=color, ha="center", va="center", bbox=label_box)
+            ax.text(lx, ly, f"{cost:+.2f}", fontsize=10, color=color, ha="center", va="center", bbox=label_box)
     terminal_rewards = dict(mdp.terminal_rewards)
     for s in range(mdp.n_states):
         x, y = _canvas_xy(s)
@@ -183,7 +184,7 @@ def plot_mdp_graph(mdp: ToyMDP, path: Path) -> None:
         else:
             face, label = "#f0f0f0", str(s)
         ax.scatter([x], [y], s=1400, c=face, edgecolors="black", zorder=2)
-        ax.text(x, y, label, ha="center", va="center", fontsize=9, zorder=3)
+        ax.text(x, y, label, ha="center", va="center", fontsize=10, zorder=3)
     ax.set_xlim(-0.6, CANVAS_SIDE - 0.4)
     ax.set_ylim(-0.6, CANVAS_SIDE - 0.4)
     ax.set_aspect("equal")
@@ -191,8 +192,8 @@ def plot_mdp_graph(mdp: ToyMDP, path: Path) -> None:
     ax.set_title(
         f"Toy MDP: {len(mdp.edges)} directed edges, $\\gamma$ = {mdp.gamma}; base reward {mdp.base_reward}, "
         f"hazard (H) {mdp.hazard_penalty}\nedge costs c(s, s') added to the reward: blue < 0, red > 0",
-        fontsize=9,
+        fontsize=10,
     )
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, bbox_inches="tight")
+    save_figure(fig, path, bbox_inches="tight")
     plt.close(fig)
