@@ -25,7 +25,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 _BLOCK = re.compile(r"^```(python|bash)\n(.*?)^```$", re.MULTILINE | re.DOTALL)
-TINY: dict[str, int] = {"offline_steps": 10, "warmup_steps": 5, "learn": 30}
+TINY: dict[str, int] = {"offline_steps": 4, "warmup_steps": 2, "learn": 8}
 """The budget each budget-bearing argument is set to."""
 DATA_EPISODES = 2
 """Episodes of every data command."""
@@ -98,8 +98,8 @@ def run_page(page: Path, workdir: Path) -> dict:
 def test_shrink_sets_the_budgets() -> None:
     code = "model = A(offline_steps=1_000_000, warmup_steps=10_000, alpha=3)\nmodel.learn(1_000_000, progress_bar=True)"
     shrunk = shrink(code)
-    assert "offline_steps=10" in shrunk and "warmup_steps=5" in shrunk and "alpha=3" in shrunk
-    assert "model.learn(30, progress_bar=True)" in shrunk
+    assert "offline_steps=4" in shrunk and "warmup_steps=2" in shrunk and "alpha=3" in shrunk
+    assert "model.learn(8, progress_bar=True)" in shrunk
 
 
 def test_data_commands_are_shrunk_and_only_write_under_data() -> None:
