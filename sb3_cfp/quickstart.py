@@ -164,6 +164,24 @@ def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     raise ValueError(f"unknown data source {args.source!r}; expected one of {SOURCES}")
 
 
+def describe_data(source: str, episodes: int, noise: float) -> str:
+    """What the offline data are, for the curve's title: the data the job trained on, not the dataset that the env
+    id names.
+
+    :param source: ``robomimic-scripted``, ``ogbench-demos`` or ``ogbench`` (see :class:`Preset`)
+    :param episodes: episodes (demos) generated
+    :param noise: oracle noise of ``ogbench-demos``
+    """
+    descriptions = {
+        "robomimic-scripted": f"{episodes} scripted demos (synthetic, not MH)",
+        "ogbench-demos": f"{episodes} task-directed demos (scripted oracle, noise {noise:g}; synthetic)",
+        "ogbench": "OGBench play data",
+    }
+    if source not in descriptions:
+        raise ValueError(f"unknown data source {source!r}; expected one of {SOURCES}")
+    return descriptions[source]
+
+
 def build_model(algo: str, settings: dict[str, Any]) -> Any:
     """The model of one arm, from the job's settings (seeded: the same settings give the same initial weights).
 
@@ -194,7 +212,6 @@ def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
     """One worker: train ``algo`` through its phases with evaluations; write its records into ``out/algo``."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import gymnasium as gym
     import torch as th
 
@@ -318,6 +335,8 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sb3_cfp.common.figures import save_figure
+
     colors = {"fql": "#d95f02", "fql_cfp": "#1b9e77"}
     names = {"fql": "FQL (O2O)", "fql_cfp": "FQL_CFP (CFP)"}
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -343,7 +362,7 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
     ax.legend(loc="upper left")
     fig.tight_layout()
     path = out / "learning_curve.png"
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -411,6 +430,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     :param argv: command-line arguments (default: ``sys.argv[1:]``)
     """
     args = build_parser().parse_args(argv)
+    # Nothing in this job renders: MuJoCo then needs no GL library (libEGL) and probes no display (GLFW warns).
+    os.environ.setdefault("MUJOCO_GL", "disable")
     preset = PRESETS[args.preset]
     for field in dataclasses.fields(Preset):
         if getattr(args, field.name, None) is None:
@@ -447,7 +468,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 if error is not None:  # the other workers are stopped on the way out of the pool
                     raise RuntimeError(f"the {futures[future]} worker failed: {error!r}") from error
     summary = summarise(args.out, arms)
-    curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}")
+    data = describe_data(args.source, args.episodes, args.noise)
+    curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}\nfrom {data}")
     record = {"settings": settings, "arms": summary, "wall_time_s": time.time() - start}
     (args.out / "summary.json").write_text(json.dumps(record, indent=2))
     print(f"\n[done] {time.time() - start:.0f} s; outputs in {args.out} (learning_curve.png, summary.json)")

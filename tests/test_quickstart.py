@@ -7,13 +7,15 @@ import json
 
 import pytest
 import torch as th
+from helpers import assert_readable, record_saved_figures
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, build_parser, curve_records, main, summarise
+from sb3_cfp.quickstart import build_model, build_parser, curve_records, describe_data, main, summarise
 
 
-def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
+def test_quickstart_tiny(ogbench_data_dir, tmp_path, monkeypatch) -> None:
     out = tmp_path / "qs"
+    figures = record_saved_figures(monkeypatch)
     summary = main(
         [
             "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
@@ -38,6 +40,8 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path) -> None:
         assert isinstance(row["improved_beyond_ci"], bool)
     assert json.loads((out / "summary.json").read_text())["arms"].keys() == {"fql", "fql_cfp"}
     assert (out / "learning_curve.png").stat().st_size > 5000
+    assert_readable(figures, 1)
+    assert figures[0]["titles"] == ["fql vs fql_cfp on cube-double-play-singletask-task2-v0\nfrom OGBench play data"]
     # the offline phase changed the actor: the saved one differs from the same seeded initialisation
     settings = json.loads((out / "summary.json").read_text())["settings"]
     initial = build_model("fql_cfp", settings)
@@ -121,3 +125,10 @@ def test_help_names_every_preset_default(capsys) -> None:
     assert "the preset's;" in text and "(default: the preset's)" not in text
     assert "cube: 5000, lift: 10000" in text and "cube: max_episode_steps:200, lift: none" in text
     assert "``" not in text and ":class:" not in text
+
+
+def test_titles_name_the_data() -> None:
+    assert describe_data("ogbench-demos", 100, 0.1) == "100 task-directed demos (scripted oracle, noise 0.1; synthetic)"
+    assert "not MH" in describe_data("robomimic-scripted", 50, 0.1)
+    with pytest.raises(ValueError, match="unknown data source 'minari'"):
+        describe_data("minari", 1, 0.0)
