@@ -23,6 +23,7 @@ _LAZY.update(
         "ResetCriticAndWarmup": "sb3_cfp.common.callbacks",
         "reset_critic_and_warmup": "sb3_cfp.common.callbacks",
         "Checkpoint": "sb3_cfp.common.callbacks",
+        "CheckpointError": "sb3_cfp.common.checkpoints",
         "PhaseEvalCallback": "sb3_cfp.common.callbacks",
         "critic_mismatch": "sb3_cfp.diagnostics",
         "CriticMismatchCallback": "sb3_cfp.diagnostics",

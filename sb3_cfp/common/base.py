@@ -37,12 +37,15 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.checkpoints import (
+    SAVED_TORCH_ATTRIBUTES,
     CheckpointError,
     capture_rng_state,
     check_checkpoint_class,
+    check_saved_file,
     checkpoint_class_name,
     checkpoint_family,
     checkpoint_header,
+    loading_errors,
     restore_buffer_rng_state,
     restore_rng_state,
     write_atomic,
@@ -376,7 +379,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param restore_rng: put back the torch / numpy / buffer random state saved in the file, so that training
             continues exactly as the saved run would have (the default); False keeps SB3's reseeding with ``seed``
         :param kwargs: attributes to change, e.g. ``dataset=...``, ``warmup_steps=...``
-        :raises CheckpointError: when the file was saved by another class, another file format or plain SB3
+        :raises CheckpointError: when the file was saved by another class, another file format or plain SB3, is
+            damaged (its layout, a member's format, its header), or does not fit ``env``
         """
         check_checkpoint_class(path, cls)
         return cls._load_unchecked(
@@ -395,15 +399,17 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         restore_rng: bool,
         kwargs: dict[str, Any],
     ) -> SelfFlowAlgorithm:
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        check_saved_file(path)
+        with loading_errors(path):
+            model = super().load(
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
         state = getattr(model, "_rng_state", None)
         if restore_rng and state is not None:
             restore_rng_state(state, model.replay_buffer)
@@ -469,7 +475,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         return model
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
+        return list(SAVED_TORCH_ATTRIBUTES), []
 
     # ------------------------------------------------------------------ phase state
     @property

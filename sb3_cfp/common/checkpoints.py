@@ -17,8 +17,10 @@ import io
 import json
 import os
 import pathlib
+import pickle
 import random
 import zipfile
+import zlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -35,7 +37,21 @@ HEADER_KEY = "_checkpoint_header"
 
 
 class CheckpointError(ValueError):
-    """A saved file cannot be loaded by this class or this version of sb3-cfp."""
+    """A saved file that cannot be loaded: damaged, foreign, of another class or version, or not fitting the env.
+
+    The message names the file, what is wrong with it and, where it can, what to do. A failed load changes nothing
+    (the file is only read).
+    """
+
+
+SAVED_TORCH_ATTRIBUTES: tuple[str, ...] = ("policy", "policy.actor_optimizer", "policy.critic_optimizer")
+"""The torch state dicts every sb3-cfp file holds, one ``<name>.pth`` member each (SB3's ``_get_torch_save_params``)."""
+
+REQUIRED_DATA_KEYS: tuple[str, ...] = ("policy_class", "observation_space", "action_space")
+"""Entries of the ``data`` member without which SB3 cannot rebuild the model or check the env."""
+
+HEADER_FIELDS: dict[str, type] = {"class": str, "family": str, "version": str, "format": int}
+"""The header's fields and their types."""
 
 
 def checkpoint_header(class_name: str, family: str) -> dict[str, Any]:
@@ -47,27 +63,76 @@ def checkpoint_header(class_name: str, family: str) -> dict[str, Any]:
     return {"class": class_name, "family": family, "version": __version__, "format": FORMAT_VERSION}
 
 
-def _read_data(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any]:
-    """The JSON ``data`` entry of a saved model (parameters are not read)."""
+def _describe(path: str | os.PathLike[str] | io.BufferedIOBase) -> str:
+    """How a message names the file (an open file by its ``name`` when it has one)."""
     if isinstance(path, io.BufferedIOBase):
-        position = path.tell()
-        try:
-            with zipfile.ZipFile(path) as archive:
-                raw = archive.read("data")
-        finally:
-            path.seek(position)
-    else:
-        location = pathlib.Path(path)
-        if not location.exists() and location.with_suffix(".zip").exists():
-            location = location.with_suffix(".zip")
-        if not location.is_file():
-            raise FileNotFoundError(f"no saved model at {os.fspath(path)!r}")
-        try:
-            with zipfile.ZipFile(location) as archive:
-                raw = archive.read("data")
-        except (zipfile.BadZipFile, KeyError) as exc:
-            raise CheckpointError(f"{location} is not a saved SB3 / sb3-cfp model ({exc})") from exc
-    return json.loads(raw)
+        return repr(getattr(path, "name", "<open file>"))
+    return repr(os.fspath(path))
+
+
+def _locate(path: str | os.PathLike[str]) -> pathlib.Path:
+    """The file SB3 would read for ``path`` (``.zip`` appended when only that exists)."""
+    location = pathlib.Path(path)
+    if not location.exists() and location.with_suffix(".zip").exists():
+        location = location.with_suffix(".zip")
+    if location.is_dir():
+        raise CheckpointError(
+            f"{os.fspath(path)!r} is a directory, not a saved model: pass the .zip file (sb3_cfp.load_checkpoint(dir) "
+            "loads the newest checkpoint a Checkpoint callback wrote there)"
+        )
+    if not location.is_file():
+        raise FileNotFoundError(f"no saved model at {os.fspath(path)!r}")
+    return location
+
+
+@contextlib.contextmanager
+def _open_archive(path: str | os.PathLike[str] | io.BufferedIOBase) -> Iterator[zipfile.ZipFile]:
+    """The saved zip, read only; an open file is put back at its position afterwards."""
+    source: Any = path if isinstance(path, io.BufferedIOBase) else _locate(path)
+    position = source.tell() if isinstance(source, io.BufferedIOBase) else None
+    try:
+        with zipfile.ZipFile(source) as archive:
+            yield archive
+    except (zipfile.BadZipFile, EOFError) as exc:
+        raise CheckpointError(
+            f"{_describe(path)} is not a readable zip archive ({exc}): it is empty, truncated or not a saved SB3 / "
+            "sb3-cfp model. Load an intact copy (a Checkpoint callback keeps the previous file)"
+        ) from exc
+    finally:
+        if position is not None:
+            source.seek(position)
+
+
+def _read_member(archive: zipfile.ZipFile, name: str, path: Any) -> bytes:
+    try:
+        return archive.read(name)
+    except KeyError:
+        raise CheckpointError(
+            f"{_describe(path)} has no {name!r} member (it holds {sorted(archive.namelist())}): it is not a complete "
+            "saved model, or was written by another tool"
+        ) from None
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
+        message = f"{_describe(path)}: its {name!r} member is damaged ({exc}); load an intact copy"
+        raise CheckpointError(message) from exc
+
+
+def _read_data(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any]:
+    """The JSON ``data`` member of a saved model (parameters are not read)."""
+    with _open_archive(path) as archive:
+        raw = _read_member(archive, "data", path)
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(
+            f"{_describe(path)}: its 'data' member is not JSON text ({exc}); the file is damaged or was not written "
+            "by SB3 / sb3-cfp"
+        ) from exc
+    if not isinstance(data, dict):
+        raise CheckpointError(
+            f"{_describe(path)}: its 'data' member holds a JSON {type(data).__name__}, not the JSON object SB3 writes; "
+            "the file is damaged or was not written by SB3 / sb3-cfp"
+        )
+    return data
 
 
 def _saved_by(data: dict[str, Any]) -> str:
@@ -82,22 +147,114 @@ def _saved_by(data: dict[str, Any]) -> str:
     return f"an unknown library (policy module {module!r})"
 
 
+def _check_header(header: Any, data: dict[str, Any], path: Any) -> dict[str, Any]:
+    if header is None:
+        raise CheckpointError(f"{_describe(path)} was saved by {_saved_by(data)}, not by sb3-cfp {__version__}")
+    if not isinstance(header, dict):
+        raise CheckpointError(f"{_describe(path)}: its sb3-cfp header is a {type(header).__name__}, not a mapping")
+    wrong = [
+        f"{name} ({'missing' if name not in header else f'{header[name]!r}'}; expected {kind.__name__})"
+        for name, kind in HEADER_FIELDS.items()
+        if not isinstance(header.get(name), kind) or isinstance(header.get(name), bool)
+    ]
+    if wrong:
+        raise CheckpointError(
+            f"{_describe(path)}: its sb3-cfp header has invalid fields: {', '.join(wrong)}; the file is damaged"
+        )
+    if header["format"] > FORMAT_VERSION:
+        raise CheckpointError(
+            f"{_describe(path)} was saved by sb3-cfp {header['version']} in file format {header['format']}, newer "
+            f"than sb3-cfp {__version__} reads (format {FORMAT_VERSION}): upgrade sb3-cfp (pip install -U sb3-cfp) "
+            "to load it"
+        )
+    if header["format"] != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{_describe(path)} was saved by sb3-cfp {header['version']} in file format {header['format']}; "
+            f"sb3-cfp {__version__} reads format {FORMAT_VERSION} only. Load it with the version that saved it"
+        )
+    return header
+
+
 def read_checkpoint_header(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any]:
     """The header of a file saved by this version's format.
 
     :param path: a saved model
-    :raises CheckpointError: when the file was not written by sb3-cfp in this format (plain SB3, older sb3-cfp, ...)
+    :raises CheckpointError: when the file is damaged (not a zip, no JSON ``data``, a bad header) or was not written
+        by sb3-cfp in this format (plain SB3, older or newer sb3-cfp, ...)
+    :raises FileNotFoundError: when there is no file at ``path``
     """
     data = _read_data(path)
-    header = data.get(HEADER_KEY)
-    if not isinstance(header, dict) or "class" not in header:
-        raise CheckpointError(f"{os.fspath(path)!r} was saved by {_saved_by(data)}, not by sb3-cfp {__version__}")
-    if header.get("format") != FORMAT_VERSION:
+    return _check_header(data.get(HEADER_KEY), data, path)
+
+
+def _is_torch_file(content: bytes) -> bool:
+    """Whether ``content`` is a file of ``torch.save`` (a zip archive with a ``data.pkl`` record)."""
+    if not zipfile.is_zipfile(io.BytesIO(content)):
+        return False
+    with zipfile.ZipFile(io.BytesIO(content)) as inner:
+        return any(name.endswith("data.pkl") for name in inner.namelist())
+
+
+def check_saved_file(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any]:
+    """Check the layout of a saved sb3-cfp model before SB3 reads it, and return its header.
+
+    Checked: the zip archive, the ``data`` member (JSON object, :data:`REQUIRED_DATA_KEYS`), the header, and one
+    intact ``torch.save`` file per :data:`SAVED_TORCH_ATTRIBUTES`.
+
+    :param path: a saved model
+    :raises CheckpointError: naming the file and what is wrong with it
+    """
+    data = _read_data(path)
+    header = _check_header(data.get(HEADER_KEY), data, path)
+    missing = [key for key in REQUIRED_DATA_KEYS if not isinstance(data.get(key), dict)]
+    if missing:
         raise CheckpointError(
-            f"{os.fspath(path)!r} was saved by sb3-cfp {header.get('version')} in file format {header.get('format')}; "
-            f"sb3-cfp {__version__} reads format {FORMAT_VERSION} only. Load it with the version that saved it"
+            f"{_describe(path)}: its 'data' member lacks {missing}, which SB3 needs to rebuild the model and check "
+            "the env; the file is damaged"
         )
+    with _open_archive(path) as archive:
+        for name in (f"{attribute}.pth" for attribute in SAVED_TORCH_ATTRIBUTES):
+            if not _is_torch_file(_read_member(archive, name, path)):
+                raise CheckpointError(
+                    f"{_describe(path)}: its {name!r} member is not a torch.save file (damaged, or replaced by "
+                    "another file); load an intact copy"
+                )
     return header
+
+
+@contextlib.contextmanager
+def loading_errors(path: str | os.PathLike[str] | io.BufferedIOBase) -> Iterator[None]:
+    """Turn what SB3's ``load`` raises for a file that does not fit (the env, or its own networks) into a
+    :class:`CheckpointError` naming the file; other errors pass unchanged.
+
+    :param path: the file being loaded
+    """
+    try:
+        yield
+    except ValueError as exc:
+        if "spaces do not match" not in str(exc):
+            raise
+        raise CheckpointError(
+            f"{_describe(path)} does not fit the env it is loaded with: {exc}. Pass an env with the spaces it was "
+            "trained on (or env=None to predict only)"
+        ) from exc
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(
+            f"{_describe(path)}: a torch member holds objects other than tensors and plain containers, which are not "
+            f"loaded ({str(exc).splitlines()[0]}); the file was not written by sb3-cfp"
+        ) from exc
+    except RuntimeError as exc:
+        if "state_dict" not in str(exc):
+            raise
+        raise CheckpointError(
+            f"{_describe(path)}: its weights do not fit the networks its saved settings describe "
+            f"({str(exc).splitlines()[0]} ...); the members were mixed from different models or damaged"
+        ) from exc
+    except KeyError as exc:  # SB3 reads params["policy.optimizer"] when an optimiser state does not fit
+        raise CheckpointError(
+            f"{_describe(path)}: its optimiser states do not fit its networks (missing {exc}); the members were "
+            "mixed from different models or damaged"
+        ) from exc
 
 
 def checkpoint_class_name(path: str | os.PathLike[str] | io.BufferedIOBase) -> str:
@@ -130,7 +287,7 @@ def check_checkpoint_class(path: str | os.PathLike[str] | io.BufferedIOBase, cls
         if getattr(cls, "paradigm", None) == "cfp" and header.get("family") == cls.family():  # type: ignore[attr-defined]
             hint = f" To fine-tune its actor with a fresh critic, use {cls.__name__}.from_pretrained(...)."
         raise CheckpointError(
-            f"{os.fspath(path)!r} was saved by {saved}, not {cls.__name__}: load it with {saved}.load(...) or "
+            f"{_describe(path)} was saved by {saved}, not {cls.__name__}: load it with {saved}.load(...) or "
             f"sb3_cfp.load(...).{hint}"
         )
 

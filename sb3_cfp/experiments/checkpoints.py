@@ -149,15 +149,16 @@ def load_model(path: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
     :param algo: RL Zoo key the saved model must belong to
     :param env: the environment to attach
     :param kwargs: attributes to set before the model is set up (SB3 ``load`` semantics)
-    :raises ValueError: when the file holds another variant
+    :raises CheckpointError: when the file is damaged, does not fit ``env`` or holds another variant
     """
     from sb3_cfp import registry
+    from sb3_cfp.common.checkpoints import CheckpointError
     from sb3_cfp.loading import load
 
     model = load(path, env=env, **kwargs)
     expected = registry.entry(algo).class_name
     if type(model).__name__ != expected:
-        raise ValueError(f"{path} holds a {type(model).__name__} model, expected {expected} ({algo!r})")
+        raise CheckpointError(f"{path} holds a {type(model).__name__} model, expected {expected} ({algo!r})")
     return model
 
 
