@@ -250,3 +250,115 @@ def test_preset_cpu_study_lift_control_spends_the_study_updates_offline() -> Non
         assert run.kwargs["offline_steps"] == updates and run.kwargs.get("warmup_steps", 0) == 0
         same = {k: v for k, v in run.kwargs.items() if k not in ("offline_steps", "warmup_steps", "buffer_size")}
         assert same == {k: v for k, v in twin.kwargs.items() if k in same}
+
+
+# ------------------------------------------------------------------------------------------- validation, hashes
+def test_committed_grids_keep_their_hashes() -> None:
+    """Results on disk are keyed by config hashes: every committed grid expands to the runs, hashes and pretraining
+    keys it had (``tests/grid_hashes.json``; a new grid adds its line there)."""
+    import hashlib
+
+    from sb3_cfp.experiments.grid import canonical_json
+
+    expected = json.loads((Path(__file__).parent / "grid_hashes.json").read_text())
+    assert sorted(expected) == sorted(p.name for p in PRESETS.glob("*.yml"))
+    for name, want in expected.items():
+        g = load_grid(PRESETS / name)
+        keys = sorted({r.pretrain_key for r in g.runs})
+        got = {"runs": len(g.runs), "grid_hash": g.grid_hash,
+               "pretrain_keys_sha256": hashlib.sha256(canonical_json(keys).encode()).hexdigest()}  # fmt: skip
+        assert got == want, name
+
+
+def test_committed_results_still_match_their_grids() -> None:
+    """Each committed results manifest (docs/results/*/records/*/grid.json) names the config hash and pretraining key
+    that its grid file gives every run today."""
+    manifests = sorted((REPO / "docs" / "results").glob("*/records/*/grid.json"))
+    assert len(manifests) >= 10
+    for manifest_path in manifests:
+        manifest = json.loads(manifest_path.read_text())
+        g = load_grid(PRESETS / f"{manifest['name']}.yml")
+        assert g.grid_hash == manifest["grid_hash"], manifest_path
+        runs = {r.run_id: (r.config_hash, r.pretrain_key) for r in g.runs}
+        assert runs == {r["run_id"]: (r["config_hash"], r["pretrain_key"]) for r in manifest["runs"]}
+
+
+def _grid_text(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "g.yml"
+    path.write_text(text)
+    return path
+
+
+GRID_TEXT = f"name: t\nalgorithms: [fql]\nenvs: [{TASK}]\nseeds: 2\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (GRID_TEXT + "seeds: 3\n", r"line 5: key 'seeds' is given twice \(first on line 4\)"),
+        (
+            GRID_TEXT + "overrides:\n  alpha: 3\n  batch_size: 8\n  alpha: 10\n",
+            r"line 8: key 'alpha' is given twice \(first on line 6\)",
+        ),
+        (
+            GRID_TEXT + "overrides:\n  policy_kwargs: {net_arch: [8], net_arch: [16]}\n",
+            r"line 6: key 'net_arch' is given twice \(first on line 6\)",
+        ),
+    ],
+)
+def test_a_key_given_twice_is_refused(tmp_path: Path, text: str, message: str) -> None:
+    path = _grid_text(tmp_path, text)
+    with pytest.raises(GridError, match=rf"grid file '{path}': {message}"):
+        load_grid(path)
+
+
+def test_yaml_merge_keys_are_not_duplicates(tmp_path: Path) -> None:
+    text = GRID_TEXT + "base: &base {alpha: 3, batch_size: 8}\n"
+    path = _grid_text(
+        tmp_path, text.replace("base: &base", "description: &base") + "overrides: {<<: *base, alpha: 5}\n"
+    )
+    assert load_grid(path).runs[0].kwargs["alpha"] == 5
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"seeds": [0, -1]}, r"seeds\[1\]: expected an integer 0 <= seed < 2\*\*32 \(SB3's seed range\), got -1"),
+        ({"seeds": [2**32]}, r"seeds\[0\]: expected an integer 0 <= seed < 2\*\*32 .* got 4294967296"),
+        ({"seeds": [1, "2", True]}, r"2 problems:\n  - seeds\[1\]: .* got '2'\n  - seeds\[2\]: .* got True"),
+        ({"seeds": 2**32 + 1}, r"seeds must be at least 1 \(and at most 2\*\*32"),
+        ({"seeds": "five"}, r"seeds: expected a positive integer \(a count\) or a non-empty list .* \(str\)"),
+        ({"algorithms": 5}, r"algorithms: expected a list of names \(or one name\), got 5 \(int\)"),
+        ({"algorithms": ["fql", 3]}, r"algorithms\[1\]: expected a name \(string\), got 3"),
+        ({"envs": {"a": 1}}, r"envs: expected a list of names .* \(dict\)"),
+        ({"overrides": [1]}, r"overrides: expected a mapping of settings, got \[1\] \(list\)"),
+        ({"overrides": {"buffer_size": "big"}}, "fql/.*: buffer_size must be an integer, got 'big'"),
+    ],
+)
+def test_bad_values_name_the_key_and_what_was_expected(change: dict, message: str) -> None:
+    with pytest.raises(GridError, match=message):
+        load_grid(grid(**change))
+
+
+def test_every_problem_is_reported_at_once(tmp_path: Path) -> None:
+    spec = grid(algorithms=["fql", "sac"], seeds=[0, -3], evaluation={"episodes": 0, "every": 0}, tasks=[TASK])
+    spec["overrides"] = {"alphaa": 3}
+    path = _grid_text(tmp_path, yaml.safe_dump(spec))
+    with pytest.raises(GridError) as info:
+        load_grid(path)
+    message = str(info.value)
+    assert message.startswith(f"grid file '{path}' has 6 problems:")
+    assert len(info.value.problems) == 6
+    for part in ("unknown grid keys ['tasks']", "unknown algorithm 'sac'", "seeds[1]:", "evaluation.episodes",
+                 "evaluation.every", "['alphaa'] is not an argument of FQL"):  # fmt: skip
+        assert part in message
+
+
+def test_a_binary_file_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "model.zip"
+    path.write_bytes(b"PK\x03\x04\x14\x00\x00\x00\x08\x00\xa0\xff")
+    with pytest.raises(GridError, match=rf"grid file '{path}' is not UTF-8 text \(byte 10 is b'\\xa0'\)"):
+        load_grid(path)
+    path.write_bytes(b"name: t\x00\x01\n")
+    with pytest.raises(GridError, match=rf"grid file '{path}' is not valid YAML"):
+        load_grid(path)

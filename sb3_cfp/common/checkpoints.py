@@ -302,13 +302,15 @@ def zip_path(path: str | os.PathLike[str]) -> pathlib.Path:
 
 
 def write_atomic(path: str | os.PathLike[str], write: Callable[[io.BufferedWriter], None]) -> pathlib.Path:
-    """Write a file through a temporary file in the same directory, then rename it into place.
+    """Write a file through a temporary file in the same directory, flushed to disk, then rename it into place.
 
-    A process killed in the middle leaves the previous file intact (and at worst a hidden ``.tmp`` file).
+    A process killed in the middle leaves the previous file intact (and at worst a hidden ``.tmp`` file). A write
+    that fails (a full disk, a file size limit) removes the temporary file and leaves the previous file as it was.
 
     :param path: the target
     :param write: writes the content into the open binary file it is given
     :return: the target path
+    :raises OSError: (with the original ``errno``) naming the file and saying that the previous one is kept
     """
     target = pathlib.Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -319,6 +321,9 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[io.BufferedWrite
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        kept = "the previous file is unchanged" if target.exists() else "no earlier file existed"
+        raise OSError(exc.errno, f"writing {str(target)!r} failed ({exc.strerror or exc}); {kept}") from exc
     finally:
         tmp.unlink(missing_ok=True)
     return target

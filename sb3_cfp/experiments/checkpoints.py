@@ -114,18 +114,26 @@ def save_checkpoint(model: Any, save_dir: str | Path, keep_last: int = 1, extra:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
-    model.save(tmp / "model.zip")
-    if model.num_timesteps > 0:
-        np.savez(tmp / "online_buffer.npz", **online_buffer_state(model.replay_buffer))
-    meta = {
-        "phase": str(model.phase),
-        "offline_updates": int(model.offline_updates),
-        "warmup_updates": int(model.warmup_updates),
-        "num_timesteps": int(model.num_timesteps),
-        "saved_at": time.time(),
-        "extra": extra or {},
-    }
-    write_json(tmp / "meta.json", meta)
+    try:
+        model.save(tmp / "model.zip")
+        if model.num_timesteps > 0:
+            np.savez(tmp / "online_buffer.npz", **online_buffer_state(model.replay_buffer))
+        meta = {
+            "phase": str(model.phase),
+            "offline_updates": int(model.offline_updates),
+            "warmup_updates": int(model.warmup_updates),
+            "num_timesteps": int(model.num_timesteps),
+            "saved_at": time.time(),
+            "extra": extra or {},
+        }
+        write_json(tmp / "meta.json", meta)
+    except OSError as exc:  # a full disk or a file size limit: the previous checkpoint stays the newest
+        shutil.rmtree(tmp, ignore_errors=True)
+        previous = latest_checkpoint(folder)
+        kept = f"the previous checkpoint {previous.name} is kept" if previous else "no earlier checkpoint exists"
+        raise OSError(
+            exc.errno, f"checkpoint {final.name} could not be written in {str(folder)!r} ({exc}); {kept}"
+        ) from exc
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
@@ -216,12 +224,13 @@ def restore_online_buffer(buffer: Any, state: dict[str, np.ndarray]) -> None:
 
 
 def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically (temporary file, then rename).
+    """Write JSON atomically (:func:`sb3_cfp.common.checkpoints.write_atomic`: a temporary file flushed to disk, then
+    renamed into place).
 
     :param path: target file
     :param data: JSON-compatible data
     """
-    target = Path(path)
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, target)
+    from sb3_cfp.common.checkpoints import write_atomic
+
+    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
+    write_atomic(path, lambda handle: handle.write(text.encode()))

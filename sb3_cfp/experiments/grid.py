@@ -26,14 +26,16 @@ import hashlib
 import inspect
 import itertools
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
 from sb3_cfp import registry
 from sb3_cfp.zoo.configs import default_config_dir, read_config
+
+T = TypeVar("T")
 
 GRID_KEYS: frozenset[str] = frozenset(
     {
@@ -94,8 +96,61 @@ DEFAULT_EVALUATION: dict[str, Any] = {"episodes": 50, "every": 100_000, "seed": 
 episode ``i`` of run seed ``s`` resets its env with seed ``evaluation.seed + 1000 * s + i`` at every evaluation."""
 
 
+SEED_RANGE: tuple[int, int] = (0, 2**32)
+"""Seeds SB3 accepts (``numpy.random.seed``): ``0 <= seed < 2**32``."""
+
+
 class GridError(ValueError):
-    """A grid file that cannot be run, with a message naming the problem."""
+    """A grid file that cannot be run, with a message naming every problem found.
+
+    :param message: the message
+    :param problems: the problems it lists, one line each (default: the message itself)
+    """
+
+    def __init__(self, message: str, problems: Sequence[str] = ()) -> None:
+        super().__init__(message)
+        self.problems: tuple[str, ...] = tuple(problems) or (message,)
+
+
+class Problems:
+    """The problems of one grid, collected so that a grid reports all of them at once (:meth:`raise_if_any`)."""
+
+    def __init__(self) -> None:
+        self.found: list[str] = []
+
+    def add(self, message: str) -> None:
+        """Record a problem.
+
+        :param message: what is wrong, starting with the key path (e.g. ``seeds[2]: ...``)
+        """
+        self.found.append(message)
+
+    def check(self, function: Callable[..., T], *args: Any, default: T) -> T:
+        """``function(*args)``, or ``default`` after recording the :class:`GridError` it raised.
+
+        :param function: a check that raises :class:`GridError`
+        :param args: its arguments
+        :param default: the value to go on with when it fails
+        """
+        try:
+            return function(*args)
+        except GridError as exc:
+            self.found.extend(exc.problems)
+            return default
+
+    def raise_if_any(self, origin: str) -> None:
+        """Raise one :class:`GridError` listing every problem found so far.
+
+        :param origin: the grid, as messages name it (``grid file 'g.yml'``)
+        :raises GridError: when a problem was found
+        """
+        if not self.found:
+            return
+        unique = list(dict.fromkeys(self.found))
+        if len(unique) == 1:
+            raise GridError(f"{origin}: {unique[0]}", unique)
+        lines = "".join(f"\n  - {problem}" for problem in unique)
+        raise GridError(f"{origin} has {len(unique)} problems:{lines}", unique)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -378,40 +433,68 @@ def _sweeps(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], list[dict[str
     return constant, combos
 
 
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _type_name(value: Any) -> str:
+    return "null" if value is None else type(value).__name__
+
+
 def _seeds(value: Any) -> list[int]:
-    if isinstance(value, bool):
-        raise GridError(f"seeds must be a positive integer or a list of integers, got {value!r}")
-    if isinstance(value, int):
-        if value < 1:
-            raise GridError(f"seeds must be at least 1, got {value}")
+    """The seeds of ``seeds``: a count ``n`` (seeds ``0 .. n-1``) or a list, each in :data:`SEED_RANGE`."""
+    low, high = SEED_RANGE
+    if _is_int(value):
+        if not 1 <= value <= high:
+            raise GridError(f"seeds: {value} seeds; seeds must be at least 1 (and at most 2**32, SB3's seed range)")
         return list(range(value))
-    if isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) for s in value):
-        if len(set(value)) != len(value):
-            raise GridError(f"seeds lists a seed twice: {value}")
-        return list(value)
-    raise GridError(f"seeds must be a positive integer or a non-empty list of integers, got {value!r}")
+    if not isinstance(value, list) or not value:
+        raise GridError(
+            f"seeds: expected a positive integer (a count) or a non-empty list of integers, got {value!r} "
+            f"({_type_name(value)})"
+        )
+    problems = [
+        f"seeds[{i}]: expected an integer {low} <= seed < 2**32 (SB3's seed range), got {seed!r}"
+        for i, seed in enumerate(value)
+        if not (_is_int(seed) and low <= seed < high)
+    ]
+    if not problems and len(set(value)) != len(value):
+        problems.append(f"seeds lists a seed twice: {value}")
+    if problems:
+        raise GridError("; ".join(problems), problems)
+    return list(value)
 
 
 def _names(spec: Mapping[str, Any], key: str) -> list[str]:
     value = spec.get(key)
     if isinstance(value, str):
         value = [value]
-    if not isinstance(value, list) or not value:
+    if value is None or value == []:
         raise GridError(f"the grid has no {key}: give a non-empty list")
-    if not all(isinstance(v, str) for v in value):
-        raise GridError(f"{key} must be a list of strings, got {value!r}")
+    if not isinstance(value, list):
+        raise GridError(f"{key}: expected a list of names (or one name), got {value!r} ({_type_name(value)})")
+    wrong = [f"{key}[{i}]: expected a name (string), got {v!r}" for i, v in enumerate(value) if not isinstance(v, str)]
+    if wrong:
+        raise GridError("; ".join(wrong), wrong)
     if len(set(value)) != len(value):
         raise GridError(f"{key} lists a name twice: {value}")
     return value
 
 
-def _check_env_id(env_id: str) -> None:
+def _check_algorithm(algo: str) -> bool:
+    if algo not in registry.KEYS:
+        raise GridError(f"algorithms: unknown algorithm {algo!r}; expected one of {list(registry.KEYS)}")
+    return True
+
+
+def _check_env_id(env_id: str) -> bool:
     import gymnasium as gym
 
     if env_id not in gym.registry:
         close = [k for k in gym.registry if k.split("-")[0] == env_id.split("-")[0]][:6]
         hint = f"; similar registered ids: {close}" if close else ""
-        raise GridError(f"unknown env id {env_id!r} (not registered with gymnasium){hint}")
+        raise GridError(f"envs: unknown env id {env_id!r} (not registered with gymnasium){hint}")
+    return True
 
 
 def zoo_entry(config: Mapping[str, Any], env_id: str, algo: str) -> dict[str, Any]:
@@ -474,86 +557,200 @@ def _evaluation(value: Any, budget: Budget) -> dict[str, Any]:
     if unknown:
         raise GridError(f"unknown evaluation keys {sorted(unknown)}; expected {sorted(DEFAULT_EVALUATION)}")
     result = {**DEFAULT_EVALUATION, **value}
-    for key, low in (("episodes", 1), ("every", 1), ("seed", 0)):
-        if isinstance(result[key], bool) or not isinstance(result[key], int) or result[key] < low:
-            raise GridError(f"evaluation.{key} must be an integer >= {low}, got {result[key]!r}")
+    wrong = [
+        f"evaluation.{key} must be an integer >= {low}, got {result[key]!r}"
+        for key, low in (("episodes", 1), ("every", 1), ("seed", 0))
+        if not _is_int(result[key]) or result[key] < low
+    ]
+    if wrong:
+        raise GridError("; ".join(wrong), wrong)
     result["every"] = budget.scale_steps(result["every"])
     return result
 
 
 # ----------------------------------------------------------------------------------------------------- loading
+class UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, but a mapping that holds a key twice (at any depth) is an error, not its last value.
+
+    Every repeated key is recorded in :attr:`duplicates` (with both line numbers); :func:`read_grid_file` reports
+    them all.
+    """
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self.duplicates: list[str] = []
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # '<<' merges: keys given beside them override by design
+                continue
+            key = self.construct_object(key_node, deep=True)
+            line = key_node.start_mark.line + 1
+            try:
+                first = seen.get(key)
+                seen.setdefault(key, line)
+            except TypeError:  # an unhashable key: the base class reports it
+                continue
+            if first is not None:
+                self.duplicates.append(f"line {line}: key {key!r} is given twice (first on line {first})")
+        return super().construct_mapping(node, deep)
+
+
+def read_grid_file(path: str | Path) -> Any:
+    """Parse a grid file with :class:`UniqueKeyLoader`.
+
+    :param path: the YAML file
+    :raises GridError: naming the file when it is missing, not UTF-8 text, not YAML, or repeats a key
+    """
+    path = Path(path)
+    origin = f"grid file {str(path)!r}"
+    if not path.is_file():
+        raise GridError(f"{origin} does not exist")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise GridError(
+            f"{origin} is not UTF-8 text (byte {exc.start} is {exc.object[exc.start : exc.start + 1]!r}): a grid is a "
+            "YAML text file"
+        ) from None
+    try:
+        loader = UniqueKeyLoader(text)
+        try:
+            spec = loader.get_single_data()
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as exc:
+        raise GridError(f"{origin} is not valid YAML: {exc}") from None
+    problems = Problems()
+    for duplicate in loader.duplicates:
+        problems.add(duplicate)
+    problems.raise_if_any(origin)
+    return spec
+
+
 def load_grid(source: str | Path | Mapping[str, Any], base_dir: str | Path | None = None) -> Grid:
     """Read, validate and expand a grid.
 
     :param source: a YAML file, or the grid mapping itself
     :param base_dir: directory that relative ``config_dir`` paths refer to (default: the file's directory, or the
         working directory for a mapping)
-    :raises GridError: naming the first problem found
+    :raises GridError: naming the file and every problem found (each with its key path and what was expected)
     """
     if isinstance(source, Mapping):
-        spec = copy.deepcopy(dict(source))
+        spec: Any = copy.deepcopy(dict(source))
         base = Path(base_dir) if base_dir is not None else Path.cwd()
-        default_name = "grid"
+        default_name, origin = "grid", "the grid"
     else:
         path = Path(source)
-        if not path.is_file():
-            raise GridError(f"grid file {str(path)!r} does not exist")
-        try:
-            spec = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise GridError(f"grid file {str(path)!r} is not valid YAML: {exc}") from None
+        spec = read_grid_file(path)
         base = Path(base_dir) if base_dir is not None else path.parent
-        default_name = path.stem
+        default_name, origin = path.stem, f"grid file {str(path)!r}"
     if spec is None:
-        raise GridError("the grid is empty")
+        raise GridError(f"{origin}: the grid is empty")
     if not isinstance(spec, Mapping):
-        raise GridError(f"a grid must be a YAML mapping, got {type(spec).__name__}")
-    unknown = set(spec) - GRID_KEYS
-    if unknown:
-        raise GridError(f"unknown grid keys {sorted(unknown)}; expected some of {sorted(GRID_KEYS)}")
-    return expand_grid(spec, base, default_name)
+        raise GridError(f"{origin}: a grid must be a YAML mapping, got {_type_name(spec)}")
+    return expand_grid(spec, base, default_name, origin)
 
 
-def expand_grid(spec: Mapping[str, Any], base_dir: Path, default_name: str = "grid") -> Grid:
-    """Expand a grid mapping into its runs (see :func:`load_grid`).
+def _checkpoint_every(value: Any, evaluation: Mapping[str, Any], budget: Budget) -> int:
+    if value is None:
+        return int(evaluation["every"])
+    if not _is_int(value) or value < 1:
+        raise GridError(f"checkpoint_every must be a positive integer, got {value!r}")
+    return budget.scale_steps(value)
+
+
+def _overrides(spec: Mapping[str, Any], algorithms: Sequence[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    overrides = spec.get("overrides") or {}
+    per_algo = spec.get("algorithm_overrides") or {}
+    problems = []
+    if not isinstance(overrides, Mapping):
+        problems.append(f"overrides: expected a mapping of settings, got {overrides!r} ({_type_name(overrides)})")
+        overrides = {}
+    if not isinstance(per_algo, Mapping) or not all(isinstance(v, Mapping) for v in per_algo.values()):
+        problems.append("algorithm_overrides must map algorithm keys to mappings of overrides")
+        per_algo = {}
+    problems += [
+        f"algorithm_overrides names {algo!r}, which is not among the grid's algorithms"
+        for algo in per_algo
+        if algo not in algorithms
+    ]
+    if problems:
+        raise GridError("; ".join(problems), problems)
+    return dict(overrides), dict(per_algo)
+
+
+def _reuse(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise GridError(f"reuse_pretrained must be true or false, got {value!r}")
+    return value
+
+
+def _name(value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise GridError(f"name must be a non-empty string, got {value!r}")
+    return value
+
+
+def _config_path(config_dir: Path, algo: str) -> Path:
+    path = config_dir / f"{algo}.yml"
+    if not path.is_file():
+        raise GridError(f"config_dir: no zoo config for {algo!r}: {str(path)!r} does not exist")
+    return path
+
+
+def _zoo_run_entry(config: Mapping[str, Any], env_id: str, algo: str, budget: Budget) -> dict[str, Any]:
+    return resolve_entry(zoo_entry(config, env_id, algo), budget, algo, env_id)
+
+
+def _run_entry(base_entry: Mapping[str, Any], overrides: Mapping[str, Any], where: str) -> tuple[dict, int, dict]:
+    """The constructor arguments, online steps and env kwargs of one setting."""
+    entry = _apply(dict(base_entry), overrides)
+    n_timesteps = entry.pop("n_timesteps", None)
+    if not _is_int(n_timesteps) or n_timesteps < 1:
+        raise GridError(f"{where}: n_timesteps must be a positive integer, got {n_timesteps!r}")
+    env_kwargs = entry.pop("env_kwargs") or {}
+    if not isinstance(env_kwargs, Mapping):
+        raise GridError(f"{where}: env_kwargs must be a mapping, got {env_kwargs!r}")
+    if "buffer_size" in entry and not _is_int(entry["buffer_size"]):
+        raise GridError(f"{where}: buffer_size must be an integer, got {entry['buffer_size']!r}")
+    if "buffer_size" in entry:
+        # the ring never wraps when it holds every online step: same behaviour, less memory
+        entry["buffer_size"] = min(int(entry["buffer_size"]), n_timesteps)
+    return entry, n_timesteps, dict(env_kwargs)
+
+
+def expand_grid(spec: Mapping[str, Any], base_dir: Path, default_name: str = "grid", origin: str = "the grid") -> Grid:
+    """Validate a grid mapping and expand it into its runs (see :func:`load_grid`).
+
+    Every check runs before anything is expanded further, and all problems are reported together.
 
     :param spec: the grid mapping
     :param base_dir: directory for a relative ``config_dir``
     :param default_name: name when the grid has none
+    :param origin: how messages name the grid (e.g. ``grid file 'g.yml'``)
+    :raises GridError: listing every problem found
     """
     import sb3_cfp  # noqa: F401  (registers the env ids)
 
-    algorithms = _names(spec, "algorithms")
-    for algo in algorithms:
-        if algo not in registry.KEYS:
-            raise GridError(f"unknown algorithm {algo!r}; expected one of {list(registry.KEYS)}")
-    envs = _names(spec, "envs")
-    for env_id in envs:
-        _check_env_id(env_id)
+    problems = Problems()
+    unknown = set(spec) - GRID_KEYS
+    if unknown:
+        problems.add(f"unknown grid keys {sorted(unknown, key=str)}; expected some of {sorted(GRID_KEYS)}")
+    algorithms = problems.check(_names, spec, "algorithms", default=[])
+    algorithms = [algo for algo in algorithms if problems.check(_check_algorithm, algo, default=False)]
+    envs = problems.check(_names, spec, "envs", default=[])
+    envs = [env_id for env_id in envs if problems.check(_check_env_id, env_id, default=False)]
     if "seeds" not in spec:
-        raise GridError("the grid has no seeds: give a count or a list")
-    seeds = _seeds(spec["seeds"])
-    budget = Budget.of(spec.get("budget"))
-    evaluation = _evaluation(spec.get("evaluation"), budget)
-    checkpoint_every = spec.get("checkpoint_every")
-    if checkpoint_every is None:
-        checkpoint_every = evaluation["every"]
-    elif isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 1:
-        raise GridError(f"checkpoint_every must be a positive integer, got {checkpoint_every!r}")
-    else:
-        checkpoint_every = budget.scale_steps(checkpoint_every)
-    overrides = spec.get("overrides") or {}
-    per_algo = spec.get("algorithm_overrides") or {}
-    if not isinstance(overrides, Mapping):
-        raise GridError(f"overrides must be a mapping, got {overrides!r}")
-    if not isinstance(per_algo, Mapping) or not all(isinstance(v, Mapping) for v in per_algo.values()):
-        raise GridError("algorithm_overrides must map algorithm keys to mappings of overrides")
-    for algo in per_algo:
-        if algo not in algorithms:
-            raise GridError(f"algorithm_overrides names {algo!r}, which is not among the grid's algorithms")
-    reuse = spec.get("reuse_pretrained", True)
-    if not isinstance(reuse, bool):
-        raise GridError(f"reuse_pretrained must be true or false, got {reuse!r}")
+        problems.add("the grid has no seeds: give a count or a list")
+    seeds = problems.check(_seeds, spec.get("seeds"), default=[]) if "seeds" in spec else []
+    budget = problems.check(Budget.of, spec.get("budget"), default=Budget())
+    evaluation = problems.check(_evaluation, spec.get("evaluation"), budget, default=dict(DEFAULT_EVALUATION))
+    checkpoint_every = problems.check(_checkpoint_every, spec.get("checkpoint_every"), evaluation, budget, default=1)
+    overrides, per_algo = problems.check(_overrides, spec, algorithms, default=({}, {}))
+    reuse = problems.check(_reuse, spec.get("reuse_pretrained", True), default=True)
+    name = problems.check(_name, spec.get("name", default_name), default=default_name)
     config_dir = Path(spec["config_dir"]) if spec.get("config_dir") else default_config_dir()
     if not config_dir.is_absolute():
         config_dir = base_dir / config_dir
@@ -561,47 +758,43 @@ def expand_grid(spec: Mapping[str, Any], base_dir: Path, default_name: str = "gr
     for algo in algorithms:
         merged = {**overrides, **per_algo.get(algo, {})}
         where = "overrides" if algo not in per_algo else f"overrides / algorithm_overrides.{algo}"
-        _check_override_names(algo, merged, where)
-        constant, combos = _sweeps(merged)
-        config_path = config_dir / f"{algo}.yml"
-        if not config_path.is_file():
-            raise GridError(f"no zoo config for {algo!r}: {str(config_path)!r} does not exist")
+        problems.check(_check_override_names, algo, merged, where, default=None)
+        constant, combos = problems.check(_sweeps, merged, default=({}, []))
+        config_path = problems.check(_config_path, config_dir, algo, default=None)
+        if config_path is None:
+            continue
         config = read_config(config_path)
         for env_id in envs:
-            base_entry = resolve_entry(zoo_entry(config, env_id, algo), budget, algo, env_id)
+            base_entry = problems.check(_zoo_run_entry, config, env_id, algo, budget, default=None)
+            if base_entry is None:
+                continue
             for combo in combos:
-                entry = _apply(base_entry, {**constant, **combo})
-                n_timesteps = entry.pop("n_timesteps", None)
-                if isinstance(n_timesteps, bool) or not isinstance(n_timesteps, int) or n_timesteps < 1:
-                    raise GridError(f"{algo}/{env_id}: n_timesteps must be a positive integer, got {n_timesteps!r}")
-                env_kwargs = entry.pop("env_kwargs") or {}
-                if not isinstance(env_kwargs, Mapping):
-                    raise GridError(f"{algo}/{env_id}: env_kwargs must be a mapping, got {env_kwargs!r}")
-                if "buffer_size" in entry:
-                    # the ring never wraps when it holds every online step: same behaviour, less memory
-                    entry["buffer_size"] = min(int(entry["buffer_size"]), n_timesteps)
-                for seed in seeds:
-                    runs.append(
-                        RunConfig(
-                            algo=algo,
-                            env_id=env_id,
-                            seed=seed,
-                            setting=copy.deepcopy(combo),
-                            kwargs=copy.deepcopy(entry),
-                            n_timesteps=n_timesteps,
-                            env_kwargs=dict(env_kwargs),
-                            evaluation=dict(evaluation),
-                            checkpoint_every=int(checkpoint_every),
-                        )
+                run_entry = problems.check(
+                    _run_entry, base_entry, {**constant, **combo}, f"{algo}/{env_id}", default=None
+                )
+                if run_entry is None:
+                    continue
+                entry, n_timesteps, env_kwargs = run_entry
+                runs.extend(
+                    RunConfig(
+                        algo=algo,
+                        env_id=env_id,
+                        seed=seed,
+                        setting=copy.deepcopy(combo),
+                        kwargs=copy.deepcopy(entry),
+                        n_timesteps=n_timesteps,
+                        env_kwargs=dict(env_kwargs),
+                        evaluation=dict(evaluation),
+                        checkpoint_every=int(checkpoint_every),
                     )
+                    for seed in seeds
+                )
+    problems.raise_if_any(origin)
     # seed-major order: a grid stopped part-way has every method at the same number of seeds
     runs.sort(key=lambda run: seeds.index(run.seed))
     ids = [run.run_id for run in runs]
     if len(set(ids)) != len(ids):
-        raise GridError("two runs of the grid have the same id (algorithm, env, setting label, seed)")
-    name = spec.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise GridError(f"name must be a non-empty string, got {name!r}")
+        raise GridError(f"{origin}: two runs of the grid have the same id (algorithm, env, setting label, seed)")
     return Grid(name=name, spec=copy.deepcopy(dict(spec)), runs=tuple(runs), reuse_pretrained=reuse)
 
 
