@@ -4,7 +4,7 @@ Usage::
 
     python -m sb3_cfp.experiments run GRID.yml --out RESULTS_DIR [--backend local|ray] [--workers N]
                                               [--ray-address ADDRESS]
-    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S]
+    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--reps N] [--seed S] [--allow-mixed-data]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
 
@@ -56,6 +56,11 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--out", required=True, help="report directory")
     report.add_argument("--reps", type=int, default=None, help="bootstrap replications (default 2000)")
     report.add_argument("--seed", type=int, default=0, help="bootstrap generator seed")
+    report.add_argument(
+        "--allow-mixed-data",
+        action="store_true",
+        help="report runs of one task although their data files differ (by SHA-256) or were not recorded",
+    )
     compare = sub.add_parser(
         "compare", help="set a number of grid A's runs against the same seeds of grid B (a control), paired"
     )
@@ -93,17 +98,27 @@ def main(argv: Sequence[str] | None = None) -> int:
                 printer=None if args.quiet else lambda line: print(line, flush=True),
                 pretrained_from=args.pretrained_from,
             )
+            offline_failed = f", {len(summary.pretrain_failed)} failed" if summary.pretrain_failed else ""
             print(
                 f"{summary.done} runs done, {summary.skipped} finished before, {len(summary.failed)} failed "
-                f"({summary.pretrained} offline phases run) in {summary.wall_s:.0f} s; results in {args.out}"
+                f"({summary.pretrained} offline phases run{offline_failed}) in {summary.wall_s:.0f} s; results in "
+                f"{args.out}"
             )
+            for key, error in summary.pretrain_failed.items():
+                print(f"failed: pretraining {key}: {error}", file=sys.stderr)
             for run_id, error in summary.failed.items():
                 print(f"failed: {run_id}: {error}", file=sys.stderr)
-            return 1 if summary.failed else 0
+            return 1 if summary.failed or summary.pretrain_failed else 0
         if args.command == "report":
             from sb3_cfp.experiments.report import DEFAULT_REPS, write_report
 
-            report = write_report(args.results, args.out, reps=args.reps or DEFAULT_REPS, seed=args.seed)
+            report = write_report(
+                args.results,
+                args.out,
+                reps=args.reps or DEFAULT_REPS,
+                seed=args.seed,
+                allow_mixed_data=args.allow_mixed_data,
+            )
             print(
                 f"report of {len(report['tasks'])} tasks x {len(report['methods'])} methods written to {args.out} "
                 f"({len(report['missing_runs'])} runs unfinished)"

@@ -24,7 +24,6 @@ marked ``reused_from``, instead of running the episodes again. A file whose mode
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import time
@@ -89,15 +88,36 @@ def _record_dependency_failure(job: dict[str, Any], dependency: dict[str, Any]) 
     status.fail(RuntimeError(f"its pretraining {dependency.get('job_id')} failed: {dependency.get('error')}"))
 
 
+# ---------------------------------------------------------------------------------------------------- provenance
+def data_records(job: dict[str, Any]) -> list[dict[str, Any]]:
+    """Path, size and SHA-256 of each data file the job reads (``job["data_files"]``, found by the pre-flight).
+
+    :param job: a planned job
+    """
+    from sb3_cfp.datasets.provenance import file_records
+
+    return file_records(job["data_files"])
+
+
+def check_same_data(earlier: list[dict[str, Any]] | None, now: list[dict[str, Any]], where: str) -> None:
+    """Refuse to continue a job on other data than it started with (an earlier attempt, or its pretrained model).
+
+    Files are compared by content (size and SHA-256), not by path.
+
+    :param earlier: the data records of the earlier part (None: recorded before provenance existed; not compared)
+    :param now: the data records of this attempt
+    :param where: what the earlier part was, for the message
+    :raises RuntimeError: naming both sets of files
+    """
+    content = lambda records: [(r["bytes"], r["sha256"]) for r in records]  # noqa: E731
+    if earlier is not None and content(earlier) != content(now):
+        raise RuntimeError(
+            f"the data files differ from those {where} was trained on: then {earlier}, now {now}. Put the earlier "
+            "files back, or delete this job's folder to start it again on the new data"
+        )
+
+
 # ---------------------------------------------------------------------------------------------------- building
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def make_env(config: Any) -> Any:
     """The training env of a run: ``gymnasium.make(env_id, **env_kwargs)``.
 
@@ -202,12 +222,17 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         key_hash,
         {"pretrain_key": key_hash, "pretrain_config": config.pretrain_config(), "shared_by": job["shared_by"]},
     )
+    earlier_data = status.data.get("data")
     status.start()
     _note_threads(status)
     try:
+        data = data_records(job)
+        checkpoint = latest_checkpoint(folder / "checkpoints")
+        if checkpoint is not None:
+            check_same_data(earlier_data, data, "the earlier attempt of this offline phase")
+        status.data["data"] = data
         env = make_env(config)
         checkpoint_dir = folder / "checkpoints"
-        checkpoint = latest_checkpoint(checkpoint_dir)
         records: dict[str, Any] = {"compute": {}}
         if checkpoint is not None:
             records = read_meta(checkpoint)["extra"]
@@ -357,6 +382,7 @@ class _Run:
     def evaluate_offline(self) -> None:
         """The evaluation after the offline phase: reused from the shared pretrained model when another run with
         the same protocol already ran it on the same ``model.zip`` (see the module docstring), else run and shared."""
+        from sb3_cfp.datasets.provenance import file_sha256
         from sb3_cfp.experiments.checkpoints import write_json
         from sb3_cfp.experiments.store import read_json
 
@@ -364,7 +390,7 @@ class _Run:
         if path is None or int(self.model.num_timesteps) != 0:
             self.evaluate("offline")
             return
-        model_hash = _file_sha256(path.parent / "model.zip")
+        model_hash = file_sha256(path.parent / "model.zip")
         if path.is_file():
             shared = read_json(path)
             if shared.get("model_sha256") == model_hash:
@@ -412,10 +438,12 @@ class _Run:
         from sb3_cfp.experiments.store import IMPORTED_FILE, read_json
 
         config = self.config
+        data = data_records(self.job)
         checkpoint = latest_checkpoint(self.checkpoint_dir)
         pretrained = self.job.get("pretrained_dir")
         if checkpoint is not None:
             self.records = read_meta(checkpoint)["extra"]
+            check_same_data(self.records.get("data"), data, "the earlier attempt of this run")
             # evaluations written after the checkpoint are redone by the resumed run
             self.records["resumed_from"].append(checkpoint.name)
             self.model = load_checkpoint(checkpoint, config.algo, env, **load_kwargs(config))
@@ -426,6 +454,7 @@ class _Run:
             # sb3_cfp.load puts back the random state saved at the end of the offline phase
             self.model = load_model(folder / "model.zip", config.algo, env, **load_kwargs(config))
             info = read_json(folder / "pretrain.json")
+            check_same_data(info.get("data"), data, f"its pretrained model ({folder.name})")
             self.records["pretrained"]["shared_by"] = info.get("shared_by")
             self.records["compute"]["offline"] = {
                 **info["compute"]["offline"],
@@ -438,6 +467,7 @@ class _Run:
         else:
             self.model = build_model(config, env)
             _attach_csv_logger(self.model, self.folder, status.attempt)
+        self.records["data"] = data
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
             run_phase_in_slices(self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records)
             self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")

@@ -62,6 +62,7 @@ class RunRecord:
     :param curve: (online steps, success rate) points, starting at online step 0
     :param compute: the run's ``compute`` record
     :param pretrain_key: its pretraining key
+    :param data: size and SHA-256 of each data file it trained on (None: a record written before they were kept)
     """
 
     algo: str
@@ -76,6 +77,7 @@ class RunRecord:
     curve: tuple[tuple[int, float], ...]
     compute: dict[str, Any]
     pretrain_key: str
+    data: tuple[tuple[int, str], ...] | None = None
 
     @property
     def method(self) -> str:
@@ -139,6 +141,7 @@ def read_run(path: str | Path) -> RunRecord:
         curve=curve,
         compute=data.get("compute", {}),
         pretrain_key=data.get("pretrain_key", ""),
+        data=None if data.get("data") is None else tuple((int(f["bytes"]), str(f["sha256"])) for f in data["data"]),
     )
 
 
@@ -208,6 +211,39 @@ def load_results(results_dir: str | Path) -> Results:
         except (OSError, ValueError, KeyError) as exc:  # a damaged record is reported, not fatal
             missing[entry["run_id"]] = f"unreadable evaluations.json: {type(exc).__name__}: {exc}"
     return Results(manifest.get("name", root.name), runs, missing)
+
+
+class MixedDataError(ValueError):
+    """Runs of one task trained on different data files (or some of them on unrecorded ones)."""
+
+
+def refuse_mixed_data(results: Results) -> None:
+    """Refuse a report that would set runs trained on different data side by side.
+
+    Within each task, every run must name the same data files by content (size and SHA-256). Records written before
+    runs kept this (no ``data`` field) pass when all runs of the task lack it, as the committed older records do.
+
+    :param results: the finished runs
+    :raises MixedDataError: naming the task and the runs of each data version
+    """
+    problems = []
+    for task in results.tasks():
+        versions: dict[Any, list[str]] = {}
+        for run in results.runs:
+            if run.env_id == task:
+                versions.setdefault(run.data, []).append(f"{run.method} seed {run.seed}")
+        if len(versions) > 1:
+            described = "; ".join(
+                f"{'unrecorded data' if data is None else 'data ' + ', '.join(h[:12] for _, h in data)}: "
+                f"{', '.join(runs[:4])}{' ...' if len(runs) > 4 else ''} ({len(runs)} runs)"
+                for data, runs in versions.items()
+            )
+            problems.append(f"{task}: {len(versions)} versions of the data ({described})")
+    if problems:
+        raise MixedDataError(
+            f"{results.name!r}: runs trained on different data would be reported together: {' | '.join(problems)}. "
+            "Rerun them on one version, or pass --allow-mixed-data (allow_mixed_data=True) to report them anyway"
+        )
 
 
 # -------------------------------------------------------------------------------------------------- statistics
@@ -1083,7 +1119,12 @@ def compare_table(comparison: dict[str, Any]) -> str:
 
 
 def write_report(
-    results_dir: str | Path, out: str | Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED, dpi: int = 80
+    results_dir: str | Path,
+    out: str | Path,
+    reps: int = DEFAULT_REPS,
+    seed: int = DEFAULT_SEED,
+    dpi: int = 80,
+    allow_mixed_data: bool = False,
 ) -> dict[str, Any]:
     """Write the report of a results directory into ``out`` (created; existing report files are replaced).
 
@@ -1092,12 +1133,17 @@ def write_report(
     :param reps: bootstrap replications
     :param seed: bootstrap generator seed
     :param dpi: resolution of the PNGs
+    :param allow_mixed_data: report runs of one task that trained on different data files (see
+        :func:`refuse_mixed_data`)
     :return: the numbers (also written to ``report.json``)
     :raises ValueError: when the directory has no finished run
+    :raises MixedDataError: when runs of one task trained on different data, unless ``allow_mixed_data``
     """
     results = load_results(results_dir)
     if not results.runs:
         raise ValueError(f"{str(results_dir)!r} has no finished run to report ({len(results.missing)} unfinished)")
+    if not allow_mixed_data:
+        refuse_mixed_data(results)
     report = analyse(results, reps=reps, seed=seed)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)

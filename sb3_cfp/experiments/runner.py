@@ -45,6 +45,10 @@ from sb3_cfp.experiments.store import (
 BACKENDS: tuple[str, ...] = ("local", "ray", "serial")
 """``serial`` runs the jobs one after another in the calling process (for debugging and tests)."""
 
+RAY_RETRIES = 3
+"""Times Ray runs a task again whose worker died (killed, out of memory, node lost); the job continues from its
+newest checkpoint. A job's own errors are recorded by the job and never retried."""
+
 
 @dataclasses.dataclass
 class Job:
@@ -75,8 +79,9 @@ class GridSummary:
     :param skipped: runs already finished before this call
     :param done: runs finished by this call
     :param failed: run ids that failed in this call, with their errors
-    :param pretrained: pretraining jobs run by this call
+    :param pretrained: pretraining jobs run to the end by this call
     :param wall_s: duration of the call
+    :param pretrain_failed: pretraining jobs that failed in this call (by pretraining key), with their errors
     """
 
     total: int
@@ -85,6 +90,7 @@ class GridSummary:
     failed: dict[str, str]
     pretrained: int
     wall_s: float
+    pretrain_failed: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def plan_jobs(grid: Grid, root: str | Path) -> tuple[list[Job], int]:
@@ -137,6 +143,23 @@ def plan_jobs(grid: Grid, root: str | Path) -> tuple[list[Job], int]:
                 )
             )
     return jobs, finished
+
+
+def attach_data_files(jobs: Sequence[Job], origin: str) -> None:
+    """Pre-flight the jobs (:func:`~sb3_cfp.experiments.preflight.check_runs`) and give each the data files it
+    reads (``payload["data_files"]``), whose SHA-256 and size it records.
+
+    :param jobs: the planned jobs
+    :param origin: how an error names the grid
+    :raises PreflightError: naming every env that cannot be made and every dataset that is missing or does not fit
+    """
+    from sb3_cfp.experiments.grid import RunConfig
+    from sb3_cfp.experiments.preflight import check_runs, data_key
+
+    configs = [RunConfig.from_dict(job.payload["config"]) for job in jobs]
+    files = check_runs(configs, origin)
+    for job, config in zip(jobs, configs):
+        job.payload["data_files"] = files[data_key(config)]
 
 
 def free_cores() -> int:
@@ -215,7 +238,7 @@ class Progress:
             elif not (job.kind == "pretrain" and state == "done"):
                 left.append((job.kind, 0.0))
         pretrain = [j for j in self.jobs.values() if j.kind == "pretrain"]
-        pretrained = sum(1 for j in pretrain if j.job_id in self.results)
+        pretrain_states = [self.results[j.job_id]["status"] for j in pretrain if j.job_id in self.results]
         return {
             "grid": self.name,
             "runs_total": self.total_runs,
@@ -224,7 +247,8 @@ class Progress:
             "runs_failed": failed,
             "jobs_running": running,
             "runs_pending": len(runs) - done - failed,
-            "pretraining_done": pretrained,
+            "pretraining_done": pretrain_states.count("done"),
+            "pretraining_failed": len(pretrain_states) - pretrain_states.count("done"),
             "pretraining_total": len(pretrain),
             "elapsed_s": now - self.start,
             "eta_s": self._eta(left),
@@ -255,13 +279,18 @@ class Progress:
             f"[{self.name}] runs: {counts['runs_finished_before'] + counts['runs_done']}/{self.total_runs} done "
             f"({counts['runs_finished_before']} before), {counts['jobs_running']} jobs running, "
             f"{counts['runs_failed']} failed | pretraining {counts['pretraining_done']}/{counts['pretraining_total']}"
-            f" | elapsed {_duration(counts['elapsed_s'])}, ETA {eta}"
+            f"{_failed(counts['pretraining_failed'])} | elapsed {_duration(counts['elapsed_s'])}, ETA {eta}"
         )
         state = line.split(" | elapsed")[0]
         now = time.time()
         if self.printer is not None and (state != self._last_line or force or now - self._last_print > 60):
             self.printer(line)
             self._last_line, self._last_print = state, now
+
+
+def _failed(count: int) -> str:
+    """``, N failed`` for a count of failed jobs, nothing for none."""
+    return f", {count} failed" if count else ""
 
 
 def _duration(seconds: float) -> str:
@@ -456,7 +485,7 @@ def run_ray(
         else:
             ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(execute)
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(execute)
         refs: dict[str, Any] = {}
         ordered = sorted(jobs, key=lambda j: j.kind != "pretrain")  # a dependency is submitted before its runs
         owner: dict[Any, Job] = {}
@@ -471,7 +500,7 @@ def run_ray(
             for ref in ready:
                 try:
                     result = ray.get(ref)
-                except Exception as exc:  # the task itself died (node lost, killed worker)
+                except Exception as exc:  # its worker died more than RAY_RETRIES times
                     result = _fail_unstarted(owner[ref], f"its Ray task died: {type(exc).__name__}: {exc}")
                 progress.finish(result)
             progress.report()
@@ -517,6 +546,7 @@ def run_grid(
             if printer is not None:
                 printer(f"[{grid.name}] {len(copied)} pretrained models copied from {pretrained_from}")
         jobs, skipped = plan_jobs(grid, root)
+        attach_data_files(jobs, f"grid {grid.name!r}")  # pre-flight: raises before any worker starts
         if backend == "local":
             parallelism = workers or free_cores()
         elif backend == "serial":
@@ -539,16 +569,22 @@ def run_grid(
                 run_ray(jobs, progress, ray_address, workers)
         progress.report(force=True)
     results = progress.results
-    failed = {
-        job_id.removeprefix("run/"): r["error"]
-        for job_id, r in results.items()
-        if r["status"] != "done" and r["kind"] == "run"
-    }
+
+    def failures(kind: str) -> dict[str, str]:
+        return {
+            job_id.removeprefix(f"{kind}/"): r["error"]
+            for job_id, r in results.items()
+            if r["status"] != "done" and r["kind"] == kind
+        }
+
     return GridSummary(
         total=len(grid.runs),
         skipped=skipped,
         done=sum(1 for r in results.values() if r["kind"] == "run" and r["status"] == "done"),
-        failed=failed,
-        pretrained=sum(1 for r in results.values() if r["kind"] == "pretrain" and not r.get("skipped")),
+        failed=failures("run"),
+        pretrained=sum(
+            1 for r in results.values() if r["kind"] == "pretrain" and r["status"] == "done" and not r.get("skipped")
+        ),
         wall_s=time.time() - start,
+        pretrain_failed=failures("pretrain"),
     )

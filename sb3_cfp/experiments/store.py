@@ -26,7 +26,6 @@ finished result is never rewritten; every JSON file is written atomically.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import shutil
@@ -38,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from filelock import FileLock, Timeout
 
 from sb3_cfp.experiments.checkpoints import write_json
 from sb3_cfp.experiments.grid import Grid, GridError, RunConfig
@@ -179,30 +179,40 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
     return copied
 
 
+DRIVER_FILE = "driver.json"
+"""Who holds a results directory's lock: pid, host and start time of the driver (informative; the lock decides)."""
+
+
 @contextlib.contextmanager
 def driver_lock(root: str | Path) -> Iterator[None]:
-    """Hold an exclusive lock on the results directory while a grid runs (one driver per directory).
+    """Hold the results directory's lock while a grid runs: one driver per directory, a second one is refused.
+
+    The lock is an OS file lock (:class:`filelock.FileLock` on ``.lock``), so it is released however its driver
+    ends, SIGKILL included; the next driver then continues the unfinished runs from their checkpoints.
 
     :param root: the results directory
-    :raises ResultsDirError: when another process holds it
+    :raises ResultsDirError: when another driver holds it, naming that driver
     """
-    path = Path(root) / ".lock"
-    with open(path, "a+") as handle:
+    lock = FileLock(str(Path(root) / ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        holder = Path(root) / DRIVER_FILE
         try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.seek(0)
-            raise ResultsDirError(
-                f"another process is running a grid in {str(root)!r} ({handle.read().strip() or 'unknown pid'})"
-            ) from None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
-        handle.flush()
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            info = read_json(holder)
+            who = f"pid {info['pid']} on {info['host']}, started {time.ctime(info['started'])}"
+        except (OSError, ValueError, KeyError, TypeError):
+            who = "a driver that has not recorded itself yet"
+        raise ResultsDirError(
+            f"another driver is running a grid in {str(root)!r} ({who}): two drivers on one results directory are "
+            "refused. Wait for it to finish, or stop it (its unfinished runs continue from their checkpoints on "
+            "the next run)"
+        ) from None
+    try:
+        write_json(Path(root) / DRIVER_FILE, {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()})
+        yield
+    finally:
+        lock.release()
 
 
 # ---------------------------------------------------------------------------------------------- status records
