@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from helpers import PointEnv, make_model
+from helpers import PointEnv, make_dataset, make_model
 
 import sb3_cfp
 from sb3_cfp import ALGORITHMS, CheckpointError
@@ -196,3 +196,44 @@ def test_an_intact_copy_still_loads(saved: dict[str, Path], tmp_path: Path) -> N
     with open(path, "rb") as handle:  # an open file too, left at its position
         handle.seek(0)
         assert type(ALGORITHMS["qcfql_cfp"].load(handle, env=PointEnv())) is ALGORITHMS["qcfql_cfp"]
+
+
+@pytest.fixture(scope="module")
+def run_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A checkpoint folder of the experiments runner, taken online (with its online buffer rows)."""
+    from sb3_cfp.experiments.checkpoints import save_checkpoint
+
+    model = make_model("fql", offline_steps=2)
+    model.learn(3)
+    return save_checkpoint(model, tmp_path_factory.mktemp("run") / "checkpoints", extra={"compute": {}})
+
+
+def _online_buffer_without_pos(path: Path) -> None:
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k != "pos"}
+    np.savez(path, **arrays)
+
+
+RUN_DAMAGE: dict[str, tuple[str, Callable[[Path], object], str]] = {
+    "meta not JSON": ("meta.json", lambda p: p.write_bytes(b"{"), "cannot be read as JSON"),
+    "meta a list": ("meta.json", lambda p: p.write_text("[]"), "is not a checkpoint's meta record"),
+    "buffer not npz": ("online_buffer.npz", lambda p: p.write_bytes(b"junk"), "is not a readable .npz file"),
+    "buffer without pos": ("online_buffer.npz", _online_buffer_without_pos, r"lacks \['pos'\]"),
+    "model truncated": ("model.zip", lambda p: p.write_bytes(p.read_bytes()[:100]), "not a readable zip archive"),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(RUN_DAMAGE))
+def test_a_damaged_run_checkpoint_gets_a_checkpoint_error(run_checkpoint: Path, tmp_path: Path, damage: str) -> None:
+    import shutil
+
+    from sb3_cfp.experiments.checkpoints import load_checkpoint, read_meta
+
+    member, make, message = RUN_DAMAGE[damage]
+    folder = tmp_path / run_checkpoint.name
+    shutil.copytree(run_checkpoint, folder)
+    make(folder / member)
+    with pytest.raises(CheckpointError, match=message) as info:
+        read_meta(folder)
+        load_checkpoint(folder, "fql", PointEnv(), dataset=make_dataset(4))
+    assert str(folder / member) in str(info.value)

@@ -28,6 +28,8 @@ import json
 import os
 import shutil
 import time
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -146,8 +148,18 @@ def read_meta(checkpoint: str | Path) -> dict[str, Any]:
     """The ``meta.json`` of a checkpoint.
 
     :param checkpoint: the checkpoint folder
+    :raises CheckpointError: when it is not a JSON object with the run's records (``extra``)
     """
-    return json.loads((Path(checkpoint) / "meta.json").read_text())
+    from sb3_cfp.common.checkpoints import CheckpointError
+
+    path = Path(checkpoint) / "meta.json"
+    try:
+        meta = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{str(path)!r} cannot be read as JSON ({exc}): the checkpoint is damaged") from exc
+    if not isinstance(meta, dict) or not isinstance(meta.get("extra"), dict):
+        raise CheckpointError(f"{str(path)!r} is not a checkpoint's meta record (no 'extra' mapping): it is damaged")
+    return meta
 
 
 def load_model(path: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
@@ -182,8 +194,17 @@ def load_checkpoint(checkpoint: str | Path, algo: str, env: Any, **kwargs: Any) 
     model = load_model(folder / "model.zip", algo, env, **kwargs)
     buffer_file = folder / "online_buffer.npz"
     if buffer_file.is_file():
-        with np.load(buffer_file) as data:
-            restore_online_buffer(model.replay_buffer, {k: data[k] for k in data.files})
+        from sb3_cfp.common.checkpoints import CheckpointError
+
+        try:
+            with np.load(buffer_file, allow_pickle=False) as data:
+                state = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise CheckpointError(f"{str(buffer_file)!r} is not a readable .npz file ({exc}): damaged") from exc
+        missing = sorted({*BUFFER_FIELDS, "pos", "full"} - set(state))
+        if missing:
+            raise CheckpointError(f"{str(buffer_file)!r} lacks {missing}: it is not an online buffer checkpoint")
+        restore_online_buffer(model.replay_buffer, state)
     return model
 
 
