@@ -189,10 +189,11 @@ def read_checkpoint_header(path: str | os.PathLike[str] | io.BufferedIOBase) -> 
 
 def _is_torch_file(content: bytes) -> bool:
     """Whether ``content`` is a file of ``torch.save`` (a zip archive with a ``data.pkl`` record)."""
-    if not zipfile.is_zipfile(io.BytesIO(content)):
+    try:
+        with zipfile.ZipFile(io.BytesIO(content)) as inner:
+            return any(name.endswith("data.pkl") for name in inner.namelist())
+    except zipfile.BadZipFile:
         return False
-    with zipfile.ZipFile(io.BytesIO(content)) as inner:
-        return any(name.endswith("data.pkl") for name in inner.namelist())
 
 
 def check_saved_file(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any]:

@@ -227,12 +227,12 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     _note_threads(status)
     try:
         data = data_records(job)
-        checkpoint = latest_checkpoint(folder / "checkpoints")
-        if checkpoint is not None:
+        checkpoint_dir = folder / "checkpoints"
+        checkpoint = latest_checkpoint(checkpoint_dir)
+        if checkpoint is not None:  # the offline phase continues: on the data it started with
             check_same_data(earlier_data, data, "the earlier attempt of this offline phase")
         status.data["data"] = data
         env = make_env(config)
-        checkpoint_dir = folder / "checkpoints"
         records: dict[str, Any] = {"compute": {}}
         if checkpoint is not None:
             records = read_meta(checkpoint)["extra"]

@@ -9,7 +9,11 @@ and one BLAS thread:
 
 A run that shares its offline phase with others depends on that phase's pretraining job; the local backend
 submits it when the pretraining has finished, Ray passes the pretraining's result as a task argument, so it
-schedules the dependency itself.
+schedules the dependency itself. Ray runs a task again whose worker died (:data:`RAY_RETRIES`); the job continues
+from its newest checkpoint.
+
+Before any worker starts, the jobs are checked (:mod:`sb3_cfp.experiments.preflight`), and one driver at a time
+holds the results directory (:func:`~sb3_cfp.experiments.store.driver_lock`; a second one is refused).
 """
 
 from __future__ import annotations
