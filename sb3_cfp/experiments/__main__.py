@@ -4,7 +4,7 @@ Usage::
 
     python -m sb3_cfp.experiments run GRID.yml --out RESULTS_DIR [--backend local|ray] [--workers N]
                                               [--ray-address ADDRESS] [--verbose 0|1]
-    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--n-bootstrap N] [--seed S]
+    python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--n-bootstrap N] [--seed S] [--allow-mixed-data]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
     python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR    # offline curves (evaluation.offline_every)
@@ -72,6 +72,11 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("results", help="results directory")
     report.add_argument("--out", required=True, help="report directory")
     bootstrap_options(report)
+    report.add_argument(
+        "--allow-mixed-data",
+        action="store_true",
+        help="report runs of one task although their data files differ (by SHA-256) or were not recorded",
+    )
     compare = command("compare", "set a number of grid A's runs against the same seeds of grid B (a control), paired")
     compare.add_argument("a", help="results directory A (e.g. the study)")
     compare.add_argument("b", help="results directory B (e.g. its control)")
@@ -111,17 +116,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                 printer=None if args.verbose == 0 else lambda line: print(line, flush=True),
                 pretrained_from=args.pretrained_from,
             )
+            offline_failed = f", {len(summary.pretrain_failed)} failed" if summary.pretrain_failed else ""
             print(
                 f"{summary.done} runs done, {summary.skipped} finished before, {len(summary.failed)} failed "
-                f"({summary.pretrained} offline phases run) in {summary.wall_s:.0f} s; results in {args.out}"
+                f"({summary.pretrained} offline phases run{offline_failed}) in {summary.wall_s:.0f} s; results in "
+                f"{args.out}"
             )
+            for key, error in summary.pretrain_failed.items():
+                print(f"failed: pretraining {key}: {error}", file=sys.stderr)
             for run_id, error in summary.failed.items():
                 print(f"failed: {run_id}: {error}", file=sys.stderr)
-            return 1 if summary.failed else 0
+            return 1 if summary.failed or summary.pretrain_failed else 0
         if args.command == "report":
             from sb3_cfp.experiments.report import write_report
 
-            report = write_report(args.results, args.out, reps=args.reps, seed=args.seed)
+            report = write_report(
+                args.results, args.out, reps=args.reps, seed=args.seed, allow_mixed_data=args.allow_mixed_data
+            )
             print(
                 f"report of {len(report['tasks'])} tasks x {len(report['methods'])} methods written to {args.out} "
                 f"({len(report['missing_runs'])} runs unfinished)"

@@ -28,6 +28,8 @@ import json
 import os
 import shutil
 import time
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -114,18 +116,26 @@ def save_checkpoint(model: Any, save_dir: str | Path, keep_last: int = 1, extra:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
-    model.save(tmp / "model.zip")
-    if model.num_timesteps > 0:
-        np.savez(tmp / "online_buffer.npz", **online_buffer_state(model.replay_buffer))
-    meta = {
-        "phase": str(model.phase),
-        "offline_updates": int(model.offline_updates),
-        "warmup_updates": int(model.warmup_updates),
-        "num_timesteps": int(model.num_timesteps),
-        "saved_at": time.time(),
-        "extra": extra or {},
-    }
-    write_json(tmp / "meta.json", meta)
+    try:
+        model.save(tmp / "model.zip")
+        if model.num_timesteps > 0:
+            np.savez(tmp / "online_buffer.npz", **online_buffer_state(model.replay_buffer))
+        meta = {
+            "phase": str(model.phase),
+            "offline_updates": int(model.offline_updates),
+            "warmup_updates": int(model.warmup_updates),
+            "num_timesteps": int(model.num_timesteps),
+            "saved_at": time.time(),
+            "extra": extra or {},
+        }
+        write_json(tmp / "meta.json", meta)
+    except OSError as exc:  # a full disk or a file size limit: the previous checkpoint stays the newest
+        shutil.rmtree(tmp, ignore_errors=True)
+        previous = latest_checkpoint(folder)
+        kept = f"the previous checkpoint {previous.name} is kept" if previous else "no earlier checkpoint exists"
+        raise OSError(
+            exc.errno, f"checkpoint {final.name} could not be written in {str(folder)!r} ({exc}); {kept}"
+        ) from exc
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
@@ -138,8 +148,18 @@ def read_meta(checkpoint: str | Path) -> dict[str, Any]:
     """The ``meta.json`` of a checkpoint.
 
     :param checkpoint: the checkpoint folder
+    :raises CheckpointError: when it is not a JSON object with the run's records (``extra``)
     """
-    return json.loads((Path(checkpoint) / "meta.json").read_text())
+    from sb3_cfp.common.checkpoints import CheckpointError
+
+    path = Path(checkpoint) / "meta.json"
+    try:
+        meta = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{str(path)!r} cannot be read as JSON ({exc}): the checkpoint is damaged") from exc
+    if not isinstance(meta, dict) or not isinstance(meta.get("extra"), dict):
+        raise CheckpointError(f"{str(path)!r} is not a checkpoint's meta record (no 'extra' mapping): it is damaged")
+    return meta
 
 
 def load_model(path: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
@@ -149,15 +169,16 @@ def load_model(path: str | Path, algo: str, env: Any, **kwargs: Any) -> Any:
     :param algo: RL Zoo key the saved model must belong to
     :param env: the environment to attach
     :param kwargs: attributes to set before the model is set up (SB3 ``load`` semantics)
-    :raises ValueError: when the file holds another variant
+    :raises CheckpointError: when the file is damaged, does not fit ``env`` or holds another variant
     """
     from sb3_cfp import registry
+    from sb3_cfp.common.checkpoints import CheckpointError
     from sb3_cfp.loading import load
 
     model = load(path, env=env, **kwargs)
     expected = registry.entry(algo).class_name
     if type(model).__name__ != expected:
-        raise ValueError(f"{path} holds a {type(model).__name__} model, expected {expected} ({algo!r})")
+        raise CheckpointError(f"{path} holds a {type(model).__name__} model, expected {expected} ({algo!r})")
     return model
 
 
@@ -173,8 +194,17 @@ def load_checkpoint(checkpoint: str | Path, algo: str, env: Any, **kwargs: Any) 
     model = load_model(folder / "model.zip", algo, env, **kwargs)
     buffer_file = folder / "online_buffer.npz"
     if buffer_file.is_file():
-        with np.load(buffer_file) as data:
-            restore_online_buffer(model.replay_buffer, {k: data[k] for k in data.files})
+        from sb3_cfp.common.checkpoints import CheckpointError
+
+        try:
+            with np.load(buffer_file, allow_pickle=False) as data:
+                state = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise CheckpointError(f"{str(buffer_file)!r} is not a readable .npz file ({exc}): damaged") from exc
+        missing = sorted({*BUFFER_FIELDS, "pos", "full"} - set(state))
+        if missing:
+            raise CheckpointError(f"{str(buffer_file)!r} lacks {missing}: it is not an online buffer checkpoint")
+        restore_online_buffer(model.replay_buffer, state)
     return model
 
 
@@ -215,12 +245,13 @@ def restore_online_buffer(buffer: Any, state: dict[str, np.ndarray]) -> None:
 
 
 def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically (temporary file, then rename).
+    """Write JSON atomically (:func:`sb3_cfp.common.checkpoints.write_atomic`: a temporary file flushed to disk, then
+    renamed into place).
 
     :param path: target file
     :param data: JSON-compatible data
     """
-    target = Path(path)
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, target)
+    from sb3_cfp.common.checkpoints import write_atomic
+
+    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
+    write_atomic(path, lambda handle: handle.write(text.encode()))
