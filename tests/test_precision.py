@@ -183,3 +183,15 @@ def test_the_bf16_warning_points_at_the_users_line(monkeypatch: pytest.MonkeyPat
     [warning] = [w for w in caught if "AMX-BF16" in str(w.message)]
     # the first frame outside sb3_cfp and Stable-Baselines3 is make_model's constructor call, in tests/helpers.py
     assert Path(warning.filename).resolve() == Path(helpers.__file__).resolve()
+
+
+def test_the_compile_cache_goes_where_it_is_kept(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
+    from sb3_cfp.common.compiled_update import configure_compile_cache
+
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", default_cache_dir())  # what torch writes there when it first looks
+    monkeypatch.setenv("SB3_CFP_COMPILE_CACHE", str(tmp_path / "ours"))
+    assert configure_compile_cache() == tmp_path / "ours" and (tmp_path / "ours").is_dir()
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "the user's"))  # a user's choice is kept
+    assert configure_compile_cache() == tmp_path / "the user's"

@@ -39,13 +39,17 @@ def configure_compile_cache(directory: str | os.PathLike[str] | None = None) -> 
     """Point Inductor's on-disk caches (compiled graphs, kernels, autotuning) at a directory kept across processes.
 
     Inductor keeps them under ``/tmp`` by default, which a machine may clear; the runs of a grid and later grids then
-    each compile for one to two minutes again. An explicit ``TORCHINDUCTOR_CACHE_DIR`` wins; otherwise
-    ``directory``, else ``$SB3_CFP_COMPILE_CACHE``, else ``~/.cache/sb3_cfp/inductor``.
+    each compile for one to two minutes again. A ``TORCHINDUCTOR_CACHE_DIR`` chosen by the user wins; otherwise
+    ``directory``, else ``$SB3_CFP_COMPILE_CACHE``, else ``~/.cache/sb3_cfp/inductor``. (Torch writes its default
+    into ``TORCHINDUCTOR_CACHE_DIR`` the first time it looks; that value is not taken for a choice.)
 
     :param directory: the cache directory
     :return: the directory in use
     """
-    if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
+    current = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
+    if current is None or os.path.abspath(current) == os.path.abspath(default_cache_dir()):
         chosen = directory or os.environ.get(COMPILE_CACHE_ENV) or Path.home() / ".cache" / "sb3_cfp" / "inductor"
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(Path(chosen).expanduser())
     path = Path(os.environ["TORCHINDUCTOR_CACHE_DIR"])
