@@ -32,20 +32,22 @@ def run(model, episodes: int, seed: int = 7, n_envs: int = 1, **kwargs) -> dict:
 
 
 @pytest.mark.parametrize("n_envs", [3, 8])
-def test_episodes_do_not_depend_on_how_many_envs_run_side_by_side(trained, n_envs: int) -> None:
+def test_episodes_side_by_side_are_the_same_episodes(trained, n_envs: int) -> None:
     one = run(trained, 8)
     many = run(trained, 8, n_envs=n_envs)
     assert one.pop("wall_s") >= 0 and many.pop("wall_s") >= 0
-    assert one == many
+    # a batched matmul rounds differently in the last bits; on this env that changes no step count or success
+    assert one["lengths"] == many["lengths"] and one["successes"] == many["successes"]
+    np.testing.assert_allclose(one["returns"], many["returns"], rtol=1e-6)
     assert len(set(one["lengths"])) > 1  # episodes ended at different steps: the slots really went out of step
 
 
 def test_an_episode_depends_on_its_own_seed_only(trained) -> None:
-    first = run(trained, 6, seed=10, n_envs=3)
-    shifted = run(trained, 4, seed=12, n_envs=2)  # episodes 2..5 of the first call are episodes 0..3 here
+    first = run(trained, 6, seed=10)
+    shifted = run(trained, 4, seed=12)  # episodes 2..5 of the first call are episodes 0..3 here
     for key in ("successes", "returns", "lengths"):
-        assert shifted[key] == first[key][2:]
-    other = run(trained, 6, seed=11, n_envs=3)
+        assert shifted[key] == first[key][2:]  # exactly: the same computations, whatever came before
+    other = run(trained, 6, seed=11)
     assert other["returns"] != first["returns"]
 
 

@@ -8,9 +8,15 @@ on, so that evaluation points and runs can be compared episode by episode:
 - episode ``i`` resets its env with seed ``seed + i`` (the same start states at every evaluation point);
 - its policy noise comes from a generator of its own, seeded ``seed + i``, drawn in the order the episode needs it.
 
-So an episode's outcome depends on the policy and ``seed + i`` only: not on the other episodes, nor on how many envs
-run side by side (``n_envs``: 1 gives the same episodes as 50, tested), nor on the random streams of training, which
-the evaluation leaves untouched (:func:`~sb3_cfp.common.checkpoints.isolated_rng`).
+So an episode's outcome depends on the policy and ``seed + i`` only: not on the other episodes or their lengths,
+nor on the random streams of training, which the evaluation leaves untouched
+(:func:`~sb3_cfp.common.checkpoints.isolated_rng`).
+
+``n_envs > 1`` runs that many episodes side by side with one policy call per step for all of them. It pays where
+the policy call is the cost (QC's best-of-N); where the simulator step is (FQL on OGBench: about 95% of an
+evaluation, measured in ``docs/benchmarks.md``) it saves little. A batched matmul rounds differently from the same
+rows one at a time (the BLAS kernels block by batch size), so actions differ in the last bits and an episode can,
+rarely, end differently; ``n_envs=1`` (the default) gives every episode exactly.
 
 The envs step one after another in this process (the policy call is what batching saves; a run keeps to one core).
 """
@@ -49,7 +55,7 @@ def evaluate_episodes(
     make_env: Callable[[], Any],
     episodes: int,
     seed: int,
-    n_envs: int = 10,
+    n_envs: int = 1,
     deterministic: bool = False,
     envs: list[Any] | None = None,
 ) -> dict[str, Any]:
@@ -59,7 +65,7 @@ def evaluate_episodes(
     :param make_env: builds one evaluation env (called up to ``n_envs`` times unless ``envs`` is given)
     :param episodes: number of episodes
     :param seed: seed of episode 0 (episode ``i``: ``seed + i``, for its start state and its noise)
-    :param n_envs: envs stepped side by side (at most ``episodes``)
+    :param n_envs: envs stepped side by side (at most ``episodes``; see the module docstring)
     :param deterministic: the deterministic policy instead of the paper's stochastic one (no noise drawn)
     :param envs: envs to reuse (at least ``min(n_envs, episodes)``); they are not closed here
     :return: ``success_rate``, ``return_mean``, ``episodes`` and per episode ``successes``, ``returns``,

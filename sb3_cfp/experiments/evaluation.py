@@ -1,9 +1,10 @@
 """The experiments' evaluator: the paper's protocol (:mod:`sb3_cfp.common.evaluation`) on envs kept for a whole run.
 
 Episode ``i`` of an evaluation resets its env with seed ``seed + i`` and draws its policy noise from a generator
-seeded ``seed + i`` at every evaluation point of a run (the same start states at every point); the episodes run
-``n_envs`` at a time with one policy call per step, and come out the same for any ``n_envs``. An evaluation never
-changes the course of training (it runs inside :func:`sb3_cfp.common.checkpoints.isolated_rng`).
+seeded ``seed + i`` at every evaluation point of a run (the same start states at every point), so an episode
+depends on the policy and its seed only. ``n_envs`` runs episodes side by side (see :mod:`sb3_cfp.common.evaluation`
+for what that changes). An evaluation never changes the course of training (it runs inside
+:func:`sb3_cfp.common.checkpoints.isolated_rng`).
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ class Evaluator:
     :param env_kwargs: keyword arguments of ``gymnasium.make``
     :param episodes: episodes per evaluation
     :param seed: seed of the first episode (episode ``i`` uses ``seed + i``, for its start state and its noise)
-    :param n_envs: envs stepped side by side (the results do not depend on it)
+    :param n_envs: envs stepped side by side (1: every episode exactly; more: one policy call for several)
     """
 
-    def __init__(self, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int, n_envs: int = 10) -> None:
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int, n_envs: int = 1) -> None:
         self.env_id = env_id
         self.env_kwargs = dict(env_kwargs)
         self.episodes = int(episodes)
