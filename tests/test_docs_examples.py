@@ -5,11 +5,12 @@ order in a fresh directory, as a reader would paste them, after two substitution
 
 - in the data commands (``python -m sb3_cfp.sources.<source> ... --out data/...``, the lines that write under
   ``data/``), ``--num-episodes`` / ``--episodes`` become 2; other shell lines are not run (installs, long jobs);
-- in the Python blocks, the budget arguments of :data:`TINY` (``offline_steps=``, ``warmup_steps=``, the first
-  argument of ``.learn(...)``) become tiny numbers, by rewriting the block's syntax tree.
+- in the Python blocks, the budget arguments of :data:`TINY` (``offline_steps=``, ``warmup_steps=``, the
+  diagnostics' ``n_episodes=`` and ``reference_steps=``, the first argument of ``.learn(...)``) become tiny numbers,
+  by rewriting the block's syntax tree.
 
-The algorithm pages' examples run in ``tests/test_docs.py``. Pages whose blocks are fragments (they use a ``model``
-or files made elsewhere) are listed in :data:`FRAGMENTS` and expected to fail until they are made whole.
+A page's blocks run in one namespace, as pasted into one session. The algorithm pages' examples run in
+``tests/test_docs.py``; every other page with a Python example is in :data:`RUNNABLE`.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 _BLOCK = re.compile(r"^```(python|bash)\n(.*?)^```$", re.MULTILINE | re.DOTALL)
-TINY: dict[str, int] = {"offline_steps": 4, "warmup_steps": 2, "learn": 8}
+TINY: dict[str, int] = {"offline_steps": 4, "warmup_steps": 2, "learn": 8, "n_episodes": 2, "reference_steps": 4}
 """The budget each budget-bearing argument is set to."""
 DATA_EPISODES = 2
 """Episodes of every data command."""
@@ -35,9 +36,11 @@ RUNNABLE = [
     "docs/index.md",
     pytest.param("docs/robomimic.md", marks=pytest.mark.slow),
     pytest.param("docs/experiments.md", marks=pytest.mark.slow),  # the tiny grid, as written (its own budget)
+    pytest.param("docs/diagnostics.md", marks=pytest.mark.slow),  # cube demos, rollouts of 500 steps
+    "docs/minari.md",
+    pytest.param("docs/ogbench.md", marks=pytest.mark.slow),  # two play episodes of 1000 steps
+    pytest.param("docs/reliability.md", marks=pytest.mark.slow),  # scene play data, three models
 ]
-FRAGMENTS = ["docs/diagnostics.md", "docs/minari.md", "docs/ogbench.md", "docs/reliability.md"]
-"""Pages whose Python blocks do not run on their own yet."""
 
 
 def blocks(page: Path) -> list[tuple[str, str]]:
@@ -121,6 +124,9 @@ def test_page_examples_run(name: str, tmp_path: Path, monkeypatch: pytest.Monkey
     pytest.importorskip("ogbench")
     if "robomimic" in name or name == "README.md":
         pytest.importorskip("robosuite")
+    if "minari" in name:
+        pytest.importorskip("minari")
+        pytest.importorskip("gymnasium_robotics")
     if "experiments" in name:
         pytest.importorskip("rliable")
         (tmp_path / "experiments").symlink_to(REPO / "experiments")
@@ -128,11 +134,3 @@ def test_page_examples_run(name: str, tmp_path: Path, monkeypatch: pytest.Monkey
     namespace = run_page(page, tmp_path)
     model = namespace.get("model")
     assert model is None or model.phase == "online"
-
-
-@pytest.mark.parametrize("name", FRAGMENTS)
-def test_fragment_pages_are_still_fragments(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A fragment page that starts to run belongs in RUNNABLE."""
-    monkeypatch.chdir(tmp_path)
-    with pytest.raises(Exception):  # noqa: B017, PT011 (any failure: a name, a file or a package missing)
-        run_page(REPO / name, tmp_path)

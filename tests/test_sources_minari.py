@@ -121,6 +121,14 @@ def test_dispatch_version_resolution_and_env_variable(minari_root: Path, monkeyp
     assert len(load_dataset(f"minari:{DATASET_ID}")) == sum(LENGTHS)
 
 
+def test_relative_dataset_dir(written: list[EpisodeBuffer], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    env = _pointmaze()
+    mn.write_minari_dataset(DATASET_ID, written, env, dataset_dir="data/minari")
+    env.close()
+    assert len(load_dataset(f"minari:{DATASET_ID}", dataset_dir="data/minari")) == sum(LENGTHS)
+
+
 def test_missing_dataset_lists_local_ones_and_never_downloads(minari_root: Path) -> None:
     start = time.perf_counter()
     with pytest.raises(DatasetError) as err:

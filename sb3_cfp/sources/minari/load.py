@@ -63,7 +63,7 @@ def write_minari_dataset(
 
     if not episodes:
         raise DatasetError(f"{dataset_id}: no episodes to write")
-    root = str(DATA_DIR.resolve(dataset_dir))
+    root = os.path.abspath(DATA_DIR.resolve(dataset_dir))  # Minari joins a relative root onto itself
     previous = os.environ.get(DATA_DIR.env_var)
     os.environ[DATA_DIR.env_var] = root
     try:
