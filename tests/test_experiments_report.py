@@ -12,7 +12,7 @@ from scipy import stats
 
 from sb3_cfp.experiments.checkpoints import write_json
 from sb3_cfp.experiments.grid import load_grid
-from sb3_cfp.experiments.report import curve_points, load_results, write_report
+from sb3_cfp.experiments.report import curve_points, data_label, load_results, read_run, write_report
 from sb3_cfp.experiments.store import StatusFile, claim, run_dir
 
 TASKS = [f"cube-double-play-singletask-task{i}-v0" for i in (1, 2, 3)]
@@ -238,3 +238,32 @@ def test_a_one_seed_report_says_it_has_no_confidence_intervals(tmp_path: Path, c
     fake_results(tmp_path / "three", [0, 1], np.random.default_rng(7))
     assert write_report(tmp_path / "three", tmp_path / "rep3", reps=50)["too_few_seeds"] is None
     assert "Too few seeds" not in (tmp_path / "rep3" / "report.md").read_text()
+
+
+def test_data_label_names_what_the_data_were() -> None:
+    demos = {"train_episodes": 100, "kind": "task-directed demonstrations (synthetic)"}
+    assert data_label(["/d/cube-double-play-v0.npz"], "/d", demos) == "100 task-directed demos (synthetic)"
+    assert data_label(["/d/x/a.npz", "/d/x/a-val.npz"], None, None) == "data: /d/x"
+    assert data_label([], "data/ogbench/play", None) == "data: data/ogbench/play"
+    assert data_label([], None, None) == "data: the loader's default files for the id"
+
+
+def test_run_titles_read_demos_json_and_fall_back_to_the_config(tmp_path: Path) -> None:
+    fake_results(tmp_path / "res", [0], np.random.default_rng(0))
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    (demos / "demos.json").write_text(json.dumps({"train_episodes": 7}))
+    records = sorted((tmp_path / "res").rglob("evaluations.json"))
+    record = json.loads(records[0].read_text())
+    record["data"] = [{"path": str(demos / "cube-double-play-v0.npz"), "bytes": 1, "sha256": "0" * 64}]
+    records[0].write_text(json.dumps(record))
+    config = {"config": {"kwargs": {"dataset_kwargs": {"dataset_dir": "data/play"}}}}
+    (records[1].parent / "config.json").write_text(json.dumps(config))
+    assert read_run(records[0]).data_label == "7 task-directed demos (synthetic)"
+    assert read_run(records[1]).data_label == "data: data/play"
+
+
+def test_committed_records_are_titled_with_their_data_folder() -> None:
+    committed = Path(__file__).resolve().parents[1] / "docs" / "results" / "cube" / "records" / "cpu_study_cube"
+    labels = {run.data_label for run in load_results(committed).runs}
+    assert labels == {"data: data/ogbench_demos/cube-double-task1"}

@@ -14,6 +14,9 @@ from typing import Any
 
 from sb3_cfp.datasets.core import OfflineDataset
 
+DEMOS_FILE = "demos.json"
+"""The file a generator of synthetic demonstrations writes beside its data files, saying what they are."""
+
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
     """The SHA-256 of a file's bytes, read in 1 MiB blocks.

@@ -86,6 +86,7 @@ class RunRecord:
     :param compute: the run's ``compute`` record
     :param pretrain_key: its pretraining key
     :param data: size and SHA-256 of each data file it trained on (None: a record written before they were kept)
+    :param data_label: what the data were, for figure titles (:func:`data_label`; empty: not read from a record)
     """
 
     algo: str
@@ -101,6 +102,7 @@ class RunRecord:
     compute: dict[str, Any]
     pretrain_key: str
     data: tuple[tuple[int, str], ...] | None = None
+    data_label: str = ""
 
     @property
     def method(self) -> str:
@@ -137,6 +139,40 @@ def curve_points(evaluations: Sequence[dict[str, Any]]) -> tuple[tuple[int, floa
     return tuple(sorted(points.items()))
 
 
+def data_label(files: Sequence[str], dataset_dir: str | None, demos: dict[str, Any] | None) -> str:
+    """What a run's data were, in a few words: the second line of its figure titles.
+
+    :param files: the data files the run recorded (empty: not recorded)
+    :param dataset_dir: the ``dataset_kwargs["dataset_dir"]`` of its config (None: the loader's default)
+    :param demos: the ``demos.json`` beside its data files (None: none found), which marks task-directed
+        demonstrations (:data:`~sb3_cfp.datasets.provenance.DEMOS_FILE`)
+    """
+    if demos is not None:
+        return f"{demos['train_episodes']} task-directed demos (synthetic)"
+    folders = sorted({str(Path(f).parent) for f in files})
+    if folders:
+        return "data: " + ", ".join(folders)
+    if dataset_dir is not None:
+        return f"data: {dataset_dir}"
+    return "data: the loader's default files for the id"
+
+
+def _run_data_label(record: dict[str, Any], config_path: Path) -> str:
+    """:func:`data_label` of a run record, with its config and any ``demos.json`` found beside its data."""
+    from sb3_cfp.datasets.provenance import DEMOS_FILE
+
+    files = [str(f["path"]) for f in record.get("data") or []]
+    dataset_dir = None
+    if config_path.is_file():
+        kwargs = json.loads(config_path.read_text()).get("config", {}).get("kwargs", {})
+        dataset_dir = (kwargs.get("dataset_kwargs") or {}).get("dataset_dir")
+    candidates = [Path(f).parent / DEMOS_FILE for f in files]
+    if dataset_dir is not None:
+        candidates.append(Path(dataset_dir) / DEMOS_FILE)
+    found = next((c for c in candidates if c.is_file()), None)
+    return data_label(files, dataset_dir, None if found is None else json.loads(found.read_text()))
+
+
 def read_run(path: str | Path) -> RunRecord:
     """Read one ``evaluations.json``.
 
@@ -165,6 +201,7 @@ def read_run(path: str | Path) -> RunRecord:
         compute=data.get("compute", {}),
         pretrain_key=data.get("pretrain_key", ""),
         data=None if data.get("data") is None else tuple((int(f["bytes"]), str(f["sha256"])) for f in data["data"]),
+        data_label=_run_data_label(data, Path(path).parent / "config.json"),
     )
 
 
@@ -476,6 +513,9 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
         "grid": results.name,
         "methods": methods,
         "tasks": tasks,
+        "data_labels": {
+            task: "; ".join(sorted({r.data_label for r in results.runs if r.env_id == task})) for task in tasks
+        },
         "seeds": sorted({r.seed for r in results.runs}),
         "bootstrap": {"reps": reps, "seed": seed, "method": "percentile", "confidence": 0.95},
         "per_task": per_task,
@@ -804,8 +844,18 @@ def _pyplot() -> Any:
     return plt
 
 
+def shared_data_label(report: dict[str, Any]) -> str:
+    """The data label of the aggregated tasks when they share one, else a pointer to the per-task curves.
+
+    :param report: the result of :func:`analyse`
+    """
+    labels = {report["data_labels"][task] for task in report["aggregate_tasks"]}
+    return labels.pop() if len(labels) == 1 else "data differ per task (see the per-task curves)"
+
+
 def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
-    """Success vs online steps per task (mean over seeds, 95% CI band), one panel per task.
+    """Success vs online steps per task (mean over seeds, 95% CI band), one panel per task, titled with the task
+    and what its data were (:func:`data_label`).
 
     :param report: the result of :func:`analyse`
     :param path: the PNG file
@@ -834,7 +884,7 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
                 labelsize="medium",
                 ticklabelsize="medium",
             )
-        ax.set_title(task)
+        ax.set_title(f"{task}\n{report['data_labels'][task]}", fontsize="medium")
         ax.set_ylim(-0.02, 1.02)
     for ax in list(axes.flat)[len(tasks) :]:
         ax.axis("off")
@@ -872,6 +922,7 @@ def plot_aggregate_curves(report: dict[str, Any], path: Path, methods: Sequence[
             ticklabelsize="medium",
         )
     ax.set_ylim(-0.02, 1.02)
+    ax.set_title(shared_data_label(report), fontsize="medium")
     _axis_legend(ax, methods, _colors(report["methods"]), [_method_header(m) for m in methods])
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
@@ -946,7 +997,7 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = DPI)
     right.set_ylim(-0.5, len(methods) - 0.5)
     right.set_xlim(-0.02, 1.02)
     right.set_xlabel("final IQM success (95% CI)")
-    fig.suptitle(display_name(algo))
+    fig.suptitle(f"{display_name(algo)}: {shared_data_label(report)}")
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)

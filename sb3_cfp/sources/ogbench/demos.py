@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cfp.datasets.provenance import DEMOS_FILE
 from sb3_cfp.sources.ogbench.facts import DOMAINS, OGBenchId, parse_ogbench_id
 from sb3_cfp.sources.ogbench.generate import (
     _FILE_DTYPES,
@@ -43,7 +44,8 @@ CUBE_DOMAINS: tuple[str, ...] = tuple(name for name in DOMAINS if name.startswit
 DEFAULT_NOISE = 0.3
 """Oracle noise of the demonstrations (3x the play data's 0.1: about 90% of cube-double task 1 attempts succeed)."""
 
-METADATA_FILE = "demos.json"
+METADATA_FILE = DEMOS_FILE
+"""The metadata file beside the demonstrations (read by the experiments report for its figure titles)."""
 
 
 @dataclasses.dataclass(frozen=True)
