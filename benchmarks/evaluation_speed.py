@@ -9,8 +9,9 @@ Two evaluators of the same policy on the same env id, timed in turn (round robin
 
 The two protocols draw the policy noise differently, so their episodes are not the same ones; the script reports
 both success rates, and whether the batched protocol gives bit-identical episodes for ``n_envs = 1`` and
-``--n-envs`` (it need not: a batched matmul rounds differently from the same rows one at a time). The policy is a model of ``--algo`` after ``--offline-steps`` offline updates on the env's data
-(``--dataset-dir``), so the episodes have the lengths of a real policy. The CPU model and flags are recorded.
+``--n-envs`` (it need not: a batched matmul rounds differently from the same rows one at a time). The policy is a
+model of ``--algo`` after ``--offline-steps`` offline updates on the env's data (``--dataset-dir``), so the
+episodes have the lengths of a real policy. The CPU model and flags are recorded.
 
 Usage (one pinned core)::
 
