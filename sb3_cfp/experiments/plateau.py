@@ -30,8 +30,21 @@ MIN_SEEDS = 3
 """Seeds the plateau rule needs (fewer: the table gives the curve without a verdict)."""
 
 
+def _curve_sources(root: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """``(offline_curve.json, the config it belongs to)`` of every curve: a shared offline phase's
+    (``pretrained/<key>/``, described by its ``pretrain.json``) and a run's own (beside its ``config.json``)."""
+    sources = []
+    for path in sorted((root / "pretrained").glob("*/offline_curve.json")):
+        sources.append((path, json.loads((path.parent / "pretrain.json").read_text())["pretrain_config"]))
+    for path in sorted((root / "runs").rglob("offline_curve.json")):
+        sources.append((path, json.loads((path.parent / "config.json").read_text())["config"]))
+    return sources
+
+
 def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
-    """Every offline curve point of a results directory, one row per (run's pretraining, update count).
+    """Every offline curve point of a results directory, one row per (offline phase, update count).
+
+    A shared offline phase's curve is read as soon as that phase has a point, before any of its runs started.
 
     :param results_dir: a results directory of ``experiments run``
     :return: columns ``algo``, ``paradigm``, ``env_id``, ``seed``, ``offline_updates``, ``success_rate``,
@@ -41,15 +54,7 @@ def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
 
     root = Path(results_dir)
     rows: list[dict[str, Any]] = []
-    seen: set[Path] = set()
-    for config_path in sorted((root / "runs").rglob("config.json")):
-        info = json.loads(config_path.read_text())
-        config = info["config"]
-        folder = root / "pretrained" / info["pretrain_key"] if info.get("reuses_pretrained") else config_path.parent
-        path = folder / "offline_curve.json"
-        if path in seen or not path.is_file():
-            continue
-        seen.add(path)
+    for path, config in _curve_sources(root):
         paradigm = registry.algorithm_class(config["algo"]).paradigm
         for point in json.loads(path.read_text())["points"]:
             rows.append(
@@ -61,7 +66,7 @@ def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
                     "offline_updates": int(point["offline_updates"]),
                     "success_rate": float(point["success_rate"]),
                     "episodes": int(point["episodes"]),
-                    "source": str(folder.relative_to(root)),
+                    "source": str(path.parent.relative_to(root)),
                 }
             )
     columns = ["algo", "paradigm", "env_id", "seed", "offline_updates", "success_rate", "episodes", "source"]
@@ -137,7 +142,7 @@ def _pct(x: float) -> str:
 
 
 def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
-    """The plateau table: per task and method, success per point (mean [95% CI]) and the verdict.
+    """The plateau table: per task and method, success per point (mean [95% CI]; one seed: no CI) and the verdict.
 
     :param analysis: :func:`analyse_plateaus`'s result
     """
@@ -148,7 +153,7 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
     ]
     for entry in analysis.values():
         curve = "; ".join(
-            f"{p // 1000}k: {_pct(m)} [{_pct(lo)}, {_pct(hi)}]"
+            f"{p // 1000}k: {_pct(m)}" + (f" [{_pct(lo)}, {_pct(hi)}]" if entry["seeds"] >= 2 else "")
             for p, m, lo, hi in zip(entry["points"], entry["mean"], entry["low"], entry["high"])
         )
         if entry["plateau"] is None and entry["seeds"] < MIN_SEEDS:
@@ -164,27 +169,27 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]], path: Path, dpi: int = 150) -> None:
+def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]], path: Path) -> None:
     """Success against offline updates per task (one panel each), mean and 95% CI band per method.
 
     :param curves: :func:`load_offline_curves`'s table
     :param analysis: :func:`analyse_plateaus`'s result
     :param path: the PNG to write
-    :param dpi: resolution
     """
     import matplotlib
+
+    from sb3_cfp.common.figures import save_figure
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tasks = sorted(curves["env_id"].unique())
-    fig, axes = plt.subplots(1, len(tasks), figsize=(6.0 * len(tasks), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.5, 6.0 * len(tasks)), 4.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         for entry in (e for e in analysis.values() if e["env_id"] == task):
             x = np.asarray(entry["points"]) / 1000
-            (line,) = ax.plot(
-                x, 100 * np.asarray(entry["mean"]), marker="o", label=f"{entry['algo']} ({entry['seeds']} seeds)"
-            )
+            seeds = f"{entry['seeds']} seed{'s' if entry['seeds'] != 1 else ''}"
+            (line,) = ax.plot(x, 100 * np.asarray(entry["mean"]), marker="o", label=f"{entry['algo']} ({seeds})")
             ax.fill_between(
                 x, 100 * np.asarray(entry["low"]), 100 * np.asarray(entry["high"]), alpha=0.2, color=line.get_color()
             )
@@ -197,9 +202,9 @@ def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=10)
-    fig.suptitle("Offline learning curves (mean, 95% bootstrap CI over seeds; dotted: plateau)", fontsize=12)
+    fig.suptitle("Offline learning curves: mean, 95% CI over seeds (dotted: plateau)", fontsize=12)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path)
     plt.close(fig)
 
 
