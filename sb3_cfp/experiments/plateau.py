@@ -221,7 +221,13 @@ def write_plateau_report(results_dir: str | Path, out: str | Path) -> dict[str, 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     analysis = analyse_plateaus(curves)
-    (out / "plateau.md").write_text(plateau_markdown(analysis))
+    rule = (
+        f"Plateau: the first evaluated update count from which no later point is significantly higher (95% "
+        f"percentile-bootstrap interval over seeds, paired by seed, of the rise reaches 0); plateaued: that point "
+        f"lies in the first two thirds of the budget. Needs at least {MIN_SEEDS} seeds.\n"
+    )
+    title = f"# Offline learning curves and plateaus: {Path(results_dir).name}\n\n"
+    (out / "plateau.md").write_text(title + plateau_markdown(analysis) + "\n" + rule)
     (out / "plateau.json").write_text(json.dumps(analysis, indent=1) + "\n")
     plot_offline_curves(curves, analysis, out / "offline_curves.png")
     return analysis
