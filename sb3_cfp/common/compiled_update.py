@@ -153,10 +153,12 @@ class CompiledUpdate:
         self.healthy = th.ones((), dtype=th.bool, device=algorithm.device)
         """False once an update was refused as non-finite (every later one is then refused too, until reset)."""
         self._objective = _Objective(algorithm)
-        names = [name for name, _ in self._objective.named_parameters()]
-        self._actor_names = [n for n in names if n.startswith(("policy.actor_bc_flow.", "policy.actor_onestep."))]
-        self._critic_names = [n for n in names if n.startswith("policy.critic.")]
-        self._target_names = ["policy.critic_target." + n[len("policy.critic.") :] for n in self._critic_names]
+        # the parameter tensors never change (resets and loads write into them): looked up once, not per update
+        named = dict(self._objective.named_parameters())
+        actor_prefixes = ("policy.actor_bc_flow.", "policy.actor_onestep.")
+        self._actor = {n: p for n, p in named.items() if n.startswith(actor_prefixes)}
+        self._critic = {n: p for n, p in named.items() if n.startswith("policy.critic.")}
+        self._targets = [named["policy.critic_target." + n[len("policy.critic.") :]] for n in self._critic]
         self._graphs: dict[tuple[bool, bool], Callable[..., Any]] = {}
         configure_compile_cache()
 
@@ -220,14 +222,12 @@ class CompiledUpdate:
         :param q_loss: include the actor's Q-loss
         """
         policy = self.algorithm.policy
-        named = dict(self._objective.named_parameters())
         lr = th.tensor(policy.actor_optimizer.param_groups[0]["lr"], dtype=th.float32, device=self.healthy.device)
-        actor = {n: named[n] for n in self._actor_names}
-        critic_params = {n: named[n] for n in self._critic_names} if critic else {}
+        actor, critic_params = self._actor, (self._critic if critic else {})
         info = self._graph(critic, q_loss)(
             actor,
             critic_params,
-            [named[n] for n in self._target_names] if critic else [],
+            self._targets if critic else [],
             adam_states(policy.actor_optimizer, list(actor.values())),
             adam_states(policy.critic_optimizer, list(critic_params.values())) if critic else [],
             self.healthy,
