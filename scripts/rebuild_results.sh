@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Rebuild every committed report under docs/results/ from its committed records, into a scratch folder, and compare
+# it file by file with what is committed (the reports and comparisons are deterministic: fixed bootstrap seeds).
+#
+#   bash scripts/rebuild_results.sh            # exit 0 when every rebuilt file is byte-identical
+#   KEEP=1 bash scripts/rebuild_results.sh     # keep the scratch folder for a look at the differences
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY="${PYTHON:-.venv/bin/python}"
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 MPLBACKEND=Agg
+out="$(mktemp -d)"
+[ -n "${KEEP:-}" ] || trap 'rm -rf "$out"' EXIT
+R=docs/results
+rec() { echo "$R/$1/records/$2"; }
+
+for dir in "$R"/*/; do
+  name="$(basename "$dir")"
+  for records in "$dir"records/*/; do
+    grid="$(basename "$records")"
+    mkdir -p "$out/$name"
+    if [ -f "$dir/plateau.md" ]; then
+      "$PY" -m sb3_cfp.experiments plateau "$records" --out "$out/$name" >/dev/null
+    else
+      "$PY" -m sb3_cfp.experiments report "$records" --out "$out/$name" >/dev/null
+    fi
+  done
+done
+cmp_() { "$PY" -m sb3_cfp.experiments compare "$(rec "$1" "$2")" "$(rec "$3" "$4")" --field-a "$5" --field-b "$6" \
+  --out "$out/$7" >/dev/null; }
+cmp_ lift cpu_study_lift lift_control cpu_study_lift_control online offline lift_control/compare_with_study.md
+cmp_ lift_long cpu_study_lift_long lift cpu_study_lift online@10000 online@10000 lift_long/compare_with_study_at_10k.md
+cmp_ lift_long_warmup0 cpu_study_lift_long_warmup0 lift_long cpu_study_lift_long online online \
+  lift_long_warmup0/compare_with_2k_warmup.md
+cmp_ cube cpu_study_cube cube_control cpu_study_cube_control online offline cube_control/compare_with_study.md
+cmp_ cube_long cpu_study_cube_long cube cpu_study_cube online@10000 online@10000 cube_long/compare_with_study_at_10k.md
+cmp_ cube_long cpu_study_cube_long cube_long_control cpu_study_cube_long_control online offline \
+  cube_long_control/compare_with_long.md
+cmp_ cube_triple cpu_study_cube_triple cube_triple_control cpu_study_cube_triple_control online offline \
+  cube_triple_control/compare_with_study.md
+
+status=0
+while IFS= read -r -d '' committed; do
+  rel="${committed#"$R"/}"
+  case "$rel" in */records/*) continue ;; esac
+  if [ ! -f "$out/$rel" ]; then
+    echo "not rebuilt: $R/$rel"; status=1
+  elif ! cmp -s "$committed" "$out/$rel"; then
+    echo "differs: $R/$rel"; status=1
+  fi
+done < <(find "$R" -type f -print0 | sort -z)
+[ -n "${KEEP:-}" ] && echo "rebuilt in $out"
+[ "$status" = 0 ] && echo "OK: every report under $R rebuilt byte-identical from its records"
+exit "$status"
