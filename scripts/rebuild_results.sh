@@ -15,6 +15,7 @@ rec() { echo "$R/$1/records/$2"; }
 
 for dir in "$R"/*/; do
   name="$(basename "$dir")"
+  [ -d "$dir/records" ] || continue
   for records in "$dir"records/*/; do
     grid="$(basename "$records")"
     mkdir -p "$out/$name"
@@ -37,6 +38,9 @@ cmp_ cube_long cpu_study_cube_long cube_long_control cpu_study_cube_long_control
   cube_long_control/compare_with_long.md
 cmp_ cube_triple cpu_study_cube_triple cube_triple_control cpu_study_cube_triple_control online offline \
   cube_triple_control/compare_with_study.md
+# the overview reads the reports and comparisons: from the rebuilt ones
+cp "$R/overview.yml" "$out/overview.yml"
+"$PY" -m sb3_cfp.experiments overview "$out/overview.yml" --out "$out/overview" >/dev/null
 
 status=0
 while IFS= read -r -d '' committed; do

@@ -8,6 +8,7 @@ Usage::
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
     python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR    # offline curves (evaluation.offline_every)
+    python -m sb3_cfp.experiments overview SPEC.yml --out DIR       # one table and figure over several studies
 
 ``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
 """
@@ -90,6 +91,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     plateau.add_argument("results", help="results directory")
     plateau.add_argument("--out", required=True, help="report directory (plateau.md, plateau.json, offline_curves.png)")
+    overview = command("overview", "one table and one figure over the reports and controls a spec file names")
+    overview.add_argument("spec", help="overview spec (YAML: title, studies with report and control)")
+    overview.add_argument("--out", required=True, help="output directory (overview.md, overview.json, overview.png)")
     show = command("show", "list the runs of a grid and the offline phases they share")
     show.add_argument("grid", help="grid YAML file")
     return parser
@@ -163,6 +167,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             analysis = write_plateau_report(args.results, args.out)
             print(f"offline curves of {len(analysis)} (task, method) pairs written to {args.out}")
+            return 0
+        if args.command == "overview":
+            from sb3_cfp.experiments.overview import write_overview
+
+            table = write_overview(args.spec, args.out)
+            print(f"{len(table)} (study, method) rows written to {args.out}")
             return 0
         grid = load_grid(args.grid)
         print(f"{grid.name}: {describe_runs(grid.runs)}")
