@@ -196,10 +196,11 @@ def write_overview(spec: str | Path, out: str | Path) -> pd.DataFrame:
     out.mkdir(parents=True, exist_ok=True)
     table = overview_table(studies)
     note = (
-        "Success in %, mean over seeds [95% bootstrap CI]. After warm-up: CFP's fresh critic calibrated on the offline "
-        "data (the figure's point before fine-tuning for CFP). Fine-tuned − control pairs each seed's fine-tuned run "
-        "with its equal-updates control (the same number of updates on the offline data only); CFP − O2O compares the final success at equal online steps. `*`: the "
-        "CI excludes 0. –: does not apply, or not run.\n"
+        "Success in %, mean over seeds [95% bootstrap CI]. After warm-up: CFP's fresh critic calibrated on the "
+        "offline data (the figure's point before fine-tuning for CFP). Fine-tuned − control pairs each seed's "
+        "fine-tuned run with its equal-updates control (the same number of updates on the offline data only); "
+        "CFP − O2O compares the final success at equal online steps. `*`: the CI excludes 0. –: does not apply, "
+        "or not run.\n"
     )
     (out / "overview.md").write_text(f"# {title}\n\n{note}\n{overview_markdown(table)}")
     (out / "overview.json").write_text(json.dumps(table.to_dict(orient="records"), indent=1) + "\n")
