@@ -12,6 +12,7 @@ from helpers import PointEnv, make_model
 
 from sb3_cfp import ALGORITHMS
 from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.objective import StepNoise, draw_noise, td_loss
 
 CFP_KEYS = sorted(k for k, c in ALGORITHMS.items() if c.paradigm == "cfp")
 Q_BACKPROP_KEYS = ["fql", "qcfql", "qcfql_nstep"]
@@ -25,6 +26,10 @@ def _equal(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> bool:
     return a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
 
 
+def _td_loss(model, batch: ChunkSamples, noise: StepNoise) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    return td_loss(model.policy, batch, model.gamma**model.horizon, model.q_agg, noise.target)
+
+
 def _batch(model, n: int = 16) -> ChunkSamples:
     model.ensure_offline_data()
     np.random.seed(0)
@@ -34,7 +39,7 @@ def _batch(model, n: int = 16) -> ChunkSamples:
 @pytest.mark.parametrize("key", Q_BACKPROP_KEYS)
 def test_actor_loss_sends_no_gradient_to_critic(key: str) -> None:
     model = make_model(key)
-    loss, info = model._actor_loss(_batch(model), model._draw_noise(16, critic=True), q_loss=True)
+    loss, info = model._actor_loss(_batch(model), draw_noise(model.policy, 16, critic=True), q_loss=True)
     loss.backward()
     assert "q_loss" in info
     assert all(p.grad is None for p in model.policy.critic.parameters())
@@ -47,7 +52,7 @@ def test_distillation_target_is_gradient_free(key: str) -> None:
     model = make_model(key)
     batch = _batch(model)
     flow = model.policy.actor_bc_flow
-    noise = model._draw_noise(16, critic=False)
+    noise = draw_noise(model.policy, 16, critic=False)
     loss, _ = model._actor_loss(batch, noise, q_loss=False)
     full = th.autograd.grad(loss, list(flow.parameters()))
     from sb3_cfp.common.flow import flow_matching_loss
@@ -170,14 +175,14 @@ def test_nstep_q_gradient_reaches_flow_but_not_in_qc() -> None:
     nstep = make_model("qcfql_nstep")
     batch = _batch(nstep)
     flow = list(nstep.policy.actor_bc_flow.parameters())
-    noise = nstep._draw_noise(16, critic=True)
+    noise = draw_noise(nstep.policy, 16, critic=True)
     with_q = th.autograd.grad(nstep._actor_loss(batch, noise, q_loss=True)[0], flow)
     without_q = th.autograd.grad(nstep._actor_loss(batch, noise, q_loss=False)[0], flow)
     assert sum((a - b).abs().sum() for a, b in zip(with_q, without_q)) > 0
 
     qc = make_model("qc")
     batch = _batch(qc)
-    noise = qc._draw_noise(16, critic=True)
+    noise = draw_noise(qc.policy, 16, critic=True)
     loss_a = qc._actor_loss(batch, noise, q_loss=True)[0]
     with th.no_grad():
         for p in qc.policy.critic.parameters():
@@ -207,12 +212,12 @@ def test_best_of_n_selects_with_online_critic_and_values_with_target() -> None:
     th.testing.assert_close(chosen, candidates[th.arange(32), online_idx])
 
     batch = _batch(model, 32)
-    step_noise = model._draw_noise(32, critic=True)
+    step_noise = draw_noise(model.policy, 32, critic=True)
     a_next = policy.sample_chunks(batch.next_observations, noise=step_noise.target)
     expected = batch.rewards + model.gamma**model.horizon * batch.masks * policy.critic_target(
         batch.next_observations, a_next
     ).mean(0)
-    _, info = model._critic_loss(batch, step_noise)
+    _, info = _td_loss(model, batch, step_noise)
     assert info["target_mean"].item() == pytest.approx(expected.mean().item(), rel=1e-5)
 
 
@@ -225,17 +230,17 @@ def test_critic_target_uses_gamma_h_and_drops_crossing_chunks() -> None:
     masks = th.tensor([1.0, 0.0, 1.0, 1.0])
     valid = th.tensor([[1.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
     batch = ChunkSamples(obs, actions, next_obs, rewards, masks, valid)
-    noise = model._draw_noise(4, critic=True)
+    noise = draw_noise(model.policy, 4, critic=True)
     a_next = policy.sample_chunks(next_obs, noise=noise.target)
     q_next = policy.critic_target(next_obs, a_next).mean(0)
     y = rewards + 0.9**3 * masks * q_next
     q = policy.critic(obs, actions.flatten(1))
     expected = ((q - y).pow(2) * valid[:, -1]).mean()
-    loss, _ = model._critic_loss(batch, noise)
+    loss, _ = _td_loss(model, batch, noise)
     th.testing.assert_close(loss, expected)
     # samples whose chunk crossed an episode end have no influence at all
     crazy = ChunkSamples(obs, actions, next_obs, rewards + th.tensor([0.0, 0.0, 1e6, -1e6]), masks, valid)
-    th.testing.assert_close(model._critic_loss(crazy, noise)[0], expected)
+    th.testing.assert_close(_td_loss(model, crazy, noise)[0], expected)
 
 
 @pytest.mark.parametrize("key", sorted(ALGORITHMS))

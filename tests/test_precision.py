@@ -10,6 +10,7 @@ from helpers import make_model
 
 from sb3_cfp import ALGORITHMS
 from sb3_cfp.common.networks import CriticEnsemble, mlp_forward
+from sb3_cfp.common.objective import draw_noise
 from sb3_cfp.common.precision import gelu_tanh
 
 KEYS = sorted(ALGORITHMS)
@@ -41,7 +42,7 @@ def test_bf16_losses_are_finite_and_close_to_fp32_on_a_fixed_batch(key: str) -> 
     bf16.policy.load_state_dict(fp32.policy.state_dict())
     batch = _fixed_batch(fp32)
     th.manual_seed(0)
-    noise = fp32._draw_noise(32, critic=True)
+    noise = draw_noise(fp32.policy, 32, critic=True)
     total32, info32 = fp32._losses(batch, noise, critic=True, q_loss=True)
     total16, info16 = bf16._losses(batch, noise, critic=True, q_loss=True)
     assert th.isfinite(total16) and total16.dtype == th.float32

@@ -13,8 +13,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_cfp
 from sb3_cfp import ALGORITHMS
-from sb3_cfp.common.base import DivergenceError
 from sb3_cfp.common.callbacks import Checkpoint, PhaseCallback, PhaseEvalCallback
+from sb3_cfp.common.objective import DivergenceError
 from sb3_cfp.datasets import DatasetSource, OfflineDataset, register_source
 
 

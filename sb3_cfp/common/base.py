@@ -7,9 +7,9 @@ fine-tuning. Warm-up updates involve no env steps and do not count toward ``tota
 
 One update, from the buffer to the optimiser step (:meth:`FlowOffPolicyAlgorithm._update`):
 ``replay_buffer.sample`` -> the algorithm's ``_actor_loss`` and the shared TD loss
-:meth:`~FlowOffPolicyAlgorithm._critic_loss` (both from the same pre-update parameters) -> one backward pass ->
+:func:`~sb3_cfp.common.objective.td_loss` (both from the same pre-update parameters) -> one backward pass ->
 Polyak update of the target toward the pre-update critic -> the optimiser steps. An algorithm subclass provides
-only its actor objective.
+only its actor objective; the loss pieces it shares with the others are in :mod:`sb3_cfp.common.objective`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ import io
 import os
 import pathlib
 import time
-import warnings
 from collections import defaultdict
 from collections.abc import Iterable
-from typing import Any, ClassVar, NamedTuple, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -52,7 +51,17 @@ from sb3_cfp.common.checkpoints import (
     zip_path,
 )
 from sb3_cfp.common.chunking import ActionQueue
-from sb3_cfp.common.networks import polyak_update_, td_loss
+from sb3_cfp.common.compiled_update import CompiledUpdate
+from sb3_cfp.common.networks import polyak_update_
+from sb3_cfp.common.objective import (
+    StepNoise,
+    compiled_or_none,
+    divergence_error,
+    draw_noise,
+    gradient_norm,
+    td_loss,
+    total_loss,
+)
 from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.precision import check_precision, warn_if_bf16_emulated
@@ -65,30 +74,10 @@ from sb3_cfp.common.validation import (
     check_q_agg,
     check_real,
     check_replay_buffer_class,
-    user_stacklevel,
 )
 from sb3_cfp.datasets import DatasetRef, check_spaces
 
 SelfFlowAlgorithm = TypeVar("SelfFlowAlgorithm", bound="FlowOffPolicyAlgorithm")
-
-
-class DivergenceError(RuntimeError):
-    """Training produced a non-finite loss or gradient; the update was not applied."""
-
-
-class StepNoise(NamedTuple):
-    """Every random draw of one update, made before the losses (so the loss function holds no RNG and compiles).
-
-    :param target: the TD-target policy noise at ``s_{t+h}`` (``policy.target_noise``); None without a critic
-    :param x0: the start of the BC flow path (B, D)
-    :param t: the BC flow time (B, 1)
-    :param z: the actor's sample noise (B, D): the one-step policy's, or the Euler start of the Q-loss
-    """
-
-    target: th.Tensor | None
-    x0: th.Tensor
-    t: th.Tensor
-    z: th.Tensor
 
 
 def base_arguments(arguments: dict[str, Any]) -> dict[str, Any]:
@@ -135,8 +124,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param offline_shard_interval: for a dataset stored as shards (OGBench's 100M sets), hold one shard at a time
         and move to the next every this many offline updates; online fine-tuning then keeps the shard in use (the
         QC reference's ``--dataset_replace_interval``). None loads every shard at once
-    :param divergence_guard: stop with a :class:`DivergenceError` (naming the phase, the update and the loss term)
-        as soon as a loss or the gradient norm is not finite, before the update is applied
+    :param divergence_guard: stop with a :class:`~sb3_cfp.common.objective.DivergenceError` (naming the phase, the
+        update and the loss term) as soon as a loss or the gradient norm is not finite, before the update is applied
     :param precision: 'fp32', or 'bf16' matmuls with fp32 master weights, fp32 optimiser state and fp32 losses,
         Q values, TD targets and LayerNorm statistics (``docs/benchmarks.md`` compares the learning curves)
     :param compile_update: compile the whole update -- losses, gradients, the divergence gate, the target update and
@@ -721,18 +710,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         self._rollout_episode_start = np.asarray(dones, dtype=bool).copy()
 
     # ------------------------------------------------------------------ the objective
-    def _draw_noise(self, batch_size: int, critic: bool) -> StepNoise:
-        """The random draws of one update, in a fixed order: TD target, flow path start, flow time, actor noise.
-
-        :param batch_size: B
-        :param critic: the update trains the critic (draws the TD-target noise)
-        """
-        dim = self.policy.chunk_dim
-        target = self.policy.target_noise(batch_size) if critic else None
-        x0 = th.randn((batch_size, dim), device=self.device)
-        t = th.rand((batch_size, 1), device=self.device)
-        return StepNoise(target, x0, t, th.randn((batch_size, dim), device=self.device))
-
     def _actor_loss(
         self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
@@ -743,23 +720,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param q_loss: include the Q-loss term
         """
         raise NotImplementedError
-
-    def _critic_loss(self, batch: ChunkSamples, noise: StepNoise) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The h-step TD loss of every algorithm (the FQL, QC and QCFQL critic losses of the paper's Implementation).
-
-        ``y = sum_{i<h} gamma^i r_{t+i} + gamma^h * mask * agg_E Q_target(s_{t+h}, a')`` with
-        ``a' = policy.sample_chunks(s_{t+h})`` (no gradient; for QC the best of N chosen by the online critic);
-        samples whose chunk crosses an episode end before its last step get weight 0 (the mean still divides by
-        E * B, as the references).
-
-        :param batch: the minibatch
-        :param noise: the update's random draws (``noise.target`` drives ``a'``)
-        """
-        with th.no_grad():
-            next_actions = self.policy.sample_chunks(batch.next_observations, noise=noise.target)
-        return td_loss(
-            self.policy.critic, self.policy.critic_target, batch, next_actions, self.gamma**self.horizon, self.q_agg
-        )
 
     def _losses(
         self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
@@ -772,28 +732,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param q_loss: include the actor's Q-loss (with ``critic``)
         """
         actor_loss, info = self._actor_loss(batch, noise, q_loss=critic and q_loss)
-        info["actor_loss"] = actor_loss.detach()
-        if not critic:
-            return actor_loss, info
-        critic_loss, critic_info = self._critic_loss(batch, noise)
-        # the terms are summed directly: Inductor (torch 2.13, CPU) drops the gradient of a zero accumulator
-        return critic_loss + actor_loss, {**critic_info, **info}
-
-    def _q_term(
-        self, obs: th.Tensor, actions: th.Tensor, normalize: bool = False
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The actor's Q-loss ``-E Q_phi(s, a)`` with ``a`` from the actor (ensemble mean, critic parameters detached:
-        the gradient reaches the actor through ``a`` only).
-
-        :param obs: (B, obs_dim)
-        :param actions: (B, h * A) actions of the actor, with gradient
-        :param normalize: divide by ``stopgrad(mean |Q|)`` (FQL's ``normalize_q_loss`` option)
-        """
-        q = self.policy.critic(obs, actions, detach_params=True).mean(dim=0)
-        loss = -q.mean()
-        if normalize:
-            loss = loss / q.abs().mean().detach().clamp_min(1e-6)
-        return loss, {"q_loss": loss.detach(), "q_pi": q.detach().mean()}
+        discount = self.gamma**self.horizon
+        critic_terms = td_loss(self.policy, batch, discount, self.q_agg, noise.target) if critic else None
+        return total_loss(actor_loss, info, critic_terms)
 
     # ------------------------------------------------------------------ the update loop
     def _gradient_step(self, batch: ChunkSamples, critic: bool, q_loss: bool) -> dict[str, th.Tensor]:
@@ -801,18 +742,21 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
         The target critic is moved toward the *pre-update* critic (the references' order,
         ``seohongpark/fql@agents/fql.py``). With ``divergence_guard`` a non-finite loss or gradient norm raises
-        :class:`DivergenceError` and the update is not applied. With ``compile_update`` the whole update is one
-        compiled graph (:mod:`sb3_cfp.common.compiled_update`).
+        :class:`~sb3_cfp.common.objective.DivergenceError` and the update is not applied. With ``compile_update``
+        the whole update is one compiled graph (:mod:`sb3_cfp.common.compiled_update`).
 
         :param batch: the minibatch
         :param critic: train the critic (TD loss, target update)
         :param q_loss: include the actor's Q-loss (needs ``critic``)
         """
-        noise = self._draw_noise(batch.observations.shape[0], critic)
+        noise = draw_noise(self.policy, batch.observations.shape[0], critic)
         if self.compile_update:
-            info = self._compiled_gradient_step(batch, noise, critic, q_loss)
+            info = compiled_or_none(
+                lambda: self._compiled_gradient_step(batch, noise, critic, q_loss), type(self).__name__
+            )
             if info is not None:
                 return info
+            self.compile_update, self._compiled_update = False, None
         total, info = self._losses(batch, noise, critic, q_loss)
         policy = self.policy
         policy.actor_optimizer.zero_grad(set_to_none=True)
@@ -820,7 +764,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             policy.critic_optimizer.zero_grad(set_to_none=True)
         total.backward()
         if self.divergence_guard:
-            self._check_finite(total, info, critic)
+            grad_norm = gradient_norm(policy.actor_parameters() + (list(policy.critic.parameters()) if critic else []))
+            if not bool(th.isfinite(total) & th.isfinite(grad_norm)):
+                self._raise_divergence(info, grad_norm=grad_norm.item())
         if critic:
             polyak_update_(list(policy.critic.parameters()), list(policy.critic_target.parameters()), self.tau)
             policy.critic_optimizer.step()
@@ -829,56 +775,31 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
     def _compiled_gradient_step(
         self, batch: ChunkSamples, noise: StepNoise, critic: bool, q_loss: bool
-    ) -> dict[str, th.Tensor] | None:
-        """The update as one compiled graph; None (after a loud warning, ``compile_update`` then off) if compiling
-        fails, so that the caller runs it eagerly."""
-        from sb3_cfp.common.compiled_update import CompiledUpdate
-
-        try:
-            if self._compiled_update is None:
-                mode = self.compile_update if isinstance(self.compile_update, str) else None
-                self._compiled_update = CompiledUpdate(self, mode=mode, guard=self.divergence_guard)
-            info = self._compiled_update(batch, noise, critic, q_loss)
-        except Exception as exc:  # noqa: BLE001  (any compiler failure: fall back, loudly)
-            warnings.warn(
-                f"{type(self).__name__}: torch.compile of the update failed ({type(exc).__name__}: {exc}); "
-                "training goes on eagerly (compile_update=False)",
-                stacklevel=user_stacklevel(),
-            )
-            self.compile_update, self._compiled_update = False, None
-            return None
+    ) -> dict[str, th.Tensor]:
+        """The update as one compiled graph, built on first use; a refused (non-finite) update raises."""
+        if self._compiled_update is None:
+            mode = self.compile_update if isinstance(self.compile_update, str) else None
+            self._compiled_update = CompiledUpdate(self, mode=mode, guard=self.divergence_guard)
+        info = self._compiled_update(batch, noise, critic, q_loss)
         if self.divergence_guard and not bool(self._compiled_update.healthy):
             self._compiled_update.healthy.fill_(True)  # the update was not applied; a retry starts afresh
             self._raise_divergence(info, grad_norm=None)
         return info
 
-    def _check_finite(self, total: th.Tensor, info: dict[str, th.Tensor], critic: bool) -> None:
-        """Raise :class:`DivergenceError` if the loss or the gradient norm is NaN or infinite (one host sync)."""
-        params = self.policy.actor_parameters() + (list(self.policy.critic.parameters()) if critic else [])
-        grads = [p.grad for p in params if p.grad is not None]
-        grad_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads))) if grads else th.zeros(())
-        if not bool(th.isfinite(total) & th.isfinite(grad_norm)):
-            self._raise_divergence(info, grad_norm=grad_norm.item())
-
     def _raise_divergence(self, info: dict[str, th.Tensor], grad_norm: float | None) -> None:
-        """Raise the :class:`DivergenceError` of the update that is being made (not applied).
+        """Raise the :class:`~sb3_cfp.common.objective.DivergenceError` of the update being made (not applied).
 
         :param info: the update's logged loss terms (the non-finite ones are named)
         :param grad_norm: the gradient norm, if known
         """
-        bad = [key for key, value in info.items() if not bool(th.isfinite(value).all())]
-        terms = ", ".join(bad) if bad else "the gradient" + ("" if grad_norm is None else f" (norm {grad_norm})")
         update = self.offline_updates if self.phase is Phase.OFFLINE else self.warmup_updates
         where = (
             f"{self.phase} update {update + 1}"
             if self.phase is not Phase.ONLINE
             else (f"online update at env step {self.num_timesteps}")
         )
-        checkpoint = self.last_checkpoint or "none saved (add sb3_cfp.common.callbacks.Checkpoint to keep one)"
-        raise DivergenceError(
-            f"{type(self).__name__}: non-finite {terms} in the {where} (update {self._n_updates + 1} overall); "
-            f"the update was not applied. Last good checkpoint: {checkpoint}"
-        )
+        where = f"{where} (update {self._n_updates + 1} overall)"
+        raise divergence_error(type(self).__name__, where, info, grad_norm, self.last_checkpoint)
 
     def _phase_progress_remaining(self) -> float:
         """``progress_remaining`` of the learning-rate schedule: 1 -> 0 within each phase (SB3's own online)."""

@@ -8,14 +8,14 @@ parameters (:func:`torch.func.functional_call`), then the Polyak step of the tar
 the optimisers' own state tensors -- and :func:`torch.compile` turns it into a single graph (``fullgraph=True``).
 
 - **The same update.** The losses are the algorithm's ``_losses`` (nothing is re-implemented); the random draws are
-  made outside, in the eager order (:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm._draw_noise`); the target
+  made outside, in the eager order (:func:`~sb3_cfp.common.objective.draw_noise`); the target
   moves toward the *pre-update* critic; Adam is PyTorch's (``torch.optim.Adam`` without weight decay or AMSGrad, the
   optimiser of every flow policy), with its state kept in ``optimizer.state`` under PyTorch's names, so saving,
   loading and eager updates carry on from it. Results equal eager ones up to floating-point reassociation.
 - **The divergence guard without a host sync.** The graph computes whether the loss and the gradient norm are
   finite and applies the update only if they are and every earlier update was (a device-side flag): nothing
   non-finite is ever applied, and after the first failure no update changes anything. The host reads the flag
-  after each call on a CPU (free there) and raises :class:`~sb3_cfp.common.base.DivergenceError`.
+  after each call on a CPU (free there) and raises :class:`~sb3_cfp.common.objective.DivergenceError`.
 - **Compiled once per graph and machine.** One graph per kind of update (with and without the critic, with and
   without the actor's Q-loss); Inductor's caches (:func:`configure_compile_cache`) make a later process load them
   instead of compiling again.

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import torch as th
 from torch import nn
@@ -328,33 +327,3 @@ def polyak_update_(params: Sequence[th.Tensor], target_params: Sequence[th.Tenso
     :param tau: interpolation factor in (0, 1]
     """
     th._foreach_lerp_(list(target_params), list(params), tau)
-
-
-def td_loss(
-    critic: CriticEnsemble,
-    critic_target: CriticEnsemble,
-    batch: Any,
-    next_actions: th.Tensor,
-    discount: float,
-    q_agg: str,
-) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-    """The h-step TD loss of every algorithm's critic.
-
-    ``y = R + discount * mask * agg_E Q_target(s', a')`` (no gradient), with ``R`` the discounted in-chunk reward sum
-    and ``discount = gamma^h``; ``L = mean_{E,B} valid_last * (Q_e(s, a) - y)^2``: samples whose chunk crosses an
-    episode end before its last step get weight 0, and the mean still divides by E * B, as the references.
-
-    :param critic: the online critic ensemble
-    :param critic_target: its target
-    :param batch: a :class:`~sb3_cfp.common.buffers.ChunkSamples` batch
-    :param next_actions: (B, h * A) the TD-target actions ``a'`` at ``s_{t+h}`` (computed without gradient)
-    :param discount: ``gamma ** h``
-    :param q_agg: ensemble aggregation of the target values ('mean' or 'min')
-    :return: the loss and its logged terms (``critic_loss``, ``q_mean``, ``target_mean``)
-    """
-    with th.no_grad():
-        target_q = aggregate_q(critic_target(batch.next_observations, next_actions), q_agg)
-        target = batch.rewards + discount * batch.masks * target_q
-    q = critic(batch.observations, batch.actions.flatten(1))
-    loss = ((q - target.unsqueeze(0)).pow(2) * batch.valid[:, -1]).mean()
-    return loss, {"critic_loss": loss.detach(), "q_mean": q.detach().mean(), "target_mean": target.mean()}

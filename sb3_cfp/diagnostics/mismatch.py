@@ -26,7 +26,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_cfp.common.networks import aggregate_q, polyak_update_, td_loss
+from sb3_cfp.common.networks import aggregate_q, polyak_update_
+from sb3_cfp.common.objective import td_loss
 from sb3_cfp.diagnostics.core import (
     Episode,
     MetricTable,
@@ -235,9 +236,7 @@ def ensemble_values(critic: th.nn.Module, pairs: PairBatch, device: Any, batch: 
 
 def _td_step(policy: Any, batch: Any, discount: float, q_agg: str, tau: float) -> float:
     """One critic-only TD update with the model's own TD loss and update order (actor untouched)."""
-    with th.no_grad():
-        next_actions = policy.sample_chunks(batch.next_observations)
-    loss, _ = td_loss(policy.critic, policy.critic_target, batch, next_actions, discount, q_agg)
+    loss, _ = td_loss(policy, batch, discount, q_agg)
     policy.critic_optimizer.zero_grad(set_to_none=True)
     loss.backward()
     # the target moves toward the pre-update critic, as in the model's update

@@ -1,21 +1,22 @@
 """Flow Q-Learning (FQL, arXiv:2502.02538) in the conventional O2O paradigm, and FQL_CFP.
 
-Actor objective (the FQL actor loss of the paper's Implementation appendix, with the BC flow loss of its
-Preliminaries)::
+The paper's Implementation appendix, paragraph "Flow Q-Learning". Actor objective: the BC flow loss ``L_Flow(theta)``
+(eq. 3) plus the one-step policy's loss (eq. 9)::
 
     L = L_Flow(theta) + alpha * E ||mu_omega(s, z) - mu_theta(s, z)||^2 - E Q_phi(s, clip(mu_omega(s, z)))
 
-- ``mu_theta(s, z)`` is the clipped K-step Euler integration of the BC flow, computed without gradient: the
+- ``mu_theta(s, z)`` is the clipped K-step Euler integration of the BC flow (eq. 4), computed without gradient: the
   distillation target is a constant.
-- The Q term uses the ensemble *mean* with the critic's parameters detached: its gradient reaches omega through
-  the action only, never phi.
+- The Q-term (:func:`~sb3_cfp.common.objective.q_term`) uses the ensemble *mean* with the critic's parameters
+  detached: its gradient reaches omega through the action only, never phi.
 - ``alpha`` weighs the distillation term (the "BC coefficient" of the paper's task-specific hyperparameters table).
 
-Critic (the FQL critic loss): the shared h-step TD loss with ``a' = clip(mu_omega(s', z'))``
-(:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm._critic_loss`).
+Critic (eq. 10): the shared h-step TD loss :func:`~sb3_cfp.common.objective.td_loss` with
+``a' = clip(mu_omega(s', z'))`` (:meth:`FQLPolicy.sample_chunks <sb3_cfp.fql.policies.FQLPolicy.sample_chunks>`).
 
-CFP (``FQL_CFP``): offline, ``L_Flow(theta) + alpha * distillation`` with no critic at all (the BC actor loss of
-section "Critic-Free Pretraining"); the warm-up (fresh critic, offline data only) and online use the full objective.
+CFP (``FQL_CFP``): offline, ``L_Flow(theta) + alpha * distillation`` and no critic at all (eq. 19, i.e. eq. 7 of
+section "Critic-Free Pretraining", with the BC flow loss that it distils); the warm-up (fresh critic, offline data
+only) and online use the full objective (eqs. 20 to 23).
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
+from sb3_cfp.common.objective import StepNoise, q_term
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import check_non_negative_real
 from sb3_cfp.fql.policies import FQLPolicy
@@ -98,6 +100,12 @@ class FQL(FlowOffPolicyAlgorithm):
     def _actor_loss(
         self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """``L_Flow(theta)`` (eq. 3) plus ``L_pi(omega)`` (eq. 9; without its Q-term, eq. 19).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``x0``, ``t`` for the flow path, ``z`` for the one-step policy)
+        :param q_loss: include the Q-term
+        """
         policy = self.policy
         flow = policy.actor_bc_flow
         obs, actions = batch.observations, batch.actions.flatten(1)
@@ -112,8 +120,8 @@ class FQL(FlowOffPolicyAlgorithm):
         loss = bc_flow_loss + self.alpha * distill_loss
         info = {"bc_flow_loss": bc_flow_loss.detach(), "distill_loss": distill_loss.detach()}
         if q_loss:
-            q_term, q_info = self._q_term(obs, onestep.clamp(-1.0, 1.0), normalize=self.normalize_q_loss)
-            loss = loss + q_term
+            q_loss_term, q_info = q_term(policy.critic, obs, onestep.clamp(-1.0, 1.0), normalize=self.normalize_q_loss)
+            loss = loss + q_loss_term
             info.update(q_info)
         return loss, info
 

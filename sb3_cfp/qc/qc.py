@@ -1,14 +1,17 @@
 """QC: action-chunked Q-learning with a best-of-N flow policy (arXiv:2507.07969), O2O and CFP.
 
-- Actor: only the BC flow loss ``L_Flow(theta)`` on chunks, per-step ``valid`` mask. **No** Q-gradient reaches
-  the actor ("only QC does not apply backpropagation").
-- Policy: best-of-N over flow samples scored by the online critic (the QC candidates and selection rule of the paper's
-  Implementation appendix).
-- Critic: the QC critic loss, the h-step TD target with ``a^{i*}_{t+h}`` chosen by the online critic and valued by
-  the target critic.
+The paper's Implementation appendix, paragraph "QC":
 
-CFP (``QC_CFP``): offline, ``L_Flow`` only ("QC naturally shares the same training approach as CFP"); the O2O
-offline phase additionally trains the critic with best-of-N targets, which CFP drops. Warm-up/online as O2O.
+- Actor: only the BC flow loss ``L_Flow(theta)`` (eq. 3) on chunks, per-step ``valid`` mask. **No** Q-gradient
+  reaches the actor ("only QC does not apply backpropagation").
+- Policy: best-of-N over flow samples scored by the online critic (eqs. 15 to 17,
+  :meth:`QCPolicy.best_of_n <sb3_cfp.qc.policies.QCPolicy.best_of_n>`).
+- Critic (eq. 18): the shared h-step TD loss :func:`~sb3_cfp.common.objective.td_loss` with ``a^{i*}_{t+h}`` chosen
+  by the online critic and valued by the target critic.
+
+CFP (``QC_CFP``): offline, ``L_Flow`` only (eq. 30: "QC naturally shares the same training approach as CFP"); the
+O2O offline phase additionally trains the critic with best-of-N targets, which CFP drops. Warm-up and online as
+O2O (eqs. 31 and 32).
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import flow_matching_loss
+from sb3_cfp.common.objective import StepNoise
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import check_count
 from sb3_cfp.qc.policies import QCPolicy
@@ -87,6 +91,12 @@ class QC(FlowOffPolicyAlgorithm):
     def _actor_loss(
         self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """``L_Flow(theta)`` (eq. 3) on chunks, in every phase; QC's actor has no Q-term.
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``x0``, ``t`` for the flow path)
+        :param q_loss: ignored: no Q-gradient reaches QC's actor
+        """
         obs, actions = batch.observations, batch.actions.flatten(1)
         loss = flow_matching_loss(self.policy.actor_bc_flow, obs, actions, batch.valid, noise=noise.x0, times=noise.t)
         return loss, {"bc_flow_loss": loss.detach()}

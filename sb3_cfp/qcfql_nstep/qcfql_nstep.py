@@ -1,11 +1,12 @@
 """QCFQL-nstep: QCFQL without the one-step policy; the Q-gradient is backpropagated through a 4-step flow.
 
-Actor objective (the QCFQL-nstep actor loss of the paper's Implementation appendix)::
+Actor objective (eq. 14, the paper's Implementation appendix, paragraph "QCFQL-nstep")::
 
     L(theta) = alpha * BC(theta) - E_{z} Q_phi(s_t, mu_theta(s_t, z)),   mu_theta = clip(Euler_4(v_theta; s_t, z))
 
-The Q term is differentiated through all T Euler steps into theta (critic parameters detached). Everything else
-(chunked critic, h-step TD target with ``a_{t+h} = mu_theta(s_{t+h}, z')`` sampled without gradient) is QCFQL's.
+The Q-term (:func:`~sb3_cfp.common.objective.q_term`) is differentiated through all T Euler steps into theta
+(critic parameters detached). Everything else is QCFQL's: the chunked critic and the h-step TD loss (eq. 12,
+:func:`~sb3_cfp.common.objective.td_loss`) with ``a_{t+h} = mu_theta(s_{t+h}, z')`` sampled without gradient.
 
 **The BC term (an open point of the paper, decided here).** The paper writes ``||mu_theta(s_t, z) - a_t||^2`` with
 ``z`` independent of the dataset chunk ``a_t``. Read literally this regresses every noise sample onto the data, so
@@ -16,8 +17,8 @@ its CFP algorithm box names the offline loss "BC flow loss". We therefore defaul
 literal reading is available as ``bc_loss="action_mse"``: ``mean ||mu_theta(s_t, z) - a_t||^2`` with gradient
 through the unrolled flow and the per-step ``valid`` mask.
 
-CFP (``QCFQLNStep_CFP``): offline only ``alpha * BC(theta)``, no critic (alpha merely rescales it); warm-up and
-online as O2O with the same chunked TD loss.
+CFP (``QCFQLNStep_CFP``): offline only ``alpha * BC(theta)`` (eq. 27), no critic (alpha merely rescales it);
+warm-up and online as O2O with the same chunked TD loss (eqs. 28 and 29).
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cfp.common.base import FlowOffPolicyAlgorithm, StepNoise, base_arguments
+from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
+from sb3_cfp.common.objective import StepNoise, q_term
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.validation import check_choice, check_non_negative_real
 from sb3_cfp.qcfql_nstep.policies import QCFQLNStepPolicy
@@ -99,6 +101,11 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         super().__init__(**base_arguments(locals()))
 
     def _bc_term(self, batch: ChunkSamples, noise: StepNoise) -> th.Tensor:
+        """``BC(theta)``: ``L_Flow(theta)`` (eq. 3) or the literal first term of eq. 14 (see the module docstring).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``x0``, ``t``: the flow path, or the Euler start of ``action_mse``)
+        """
         policy = self.policy
         obs, actions = batch.observations, batch.actions.flatten(1)
         if self.bc_loss == "flow_matching":
@@ -112,6 +119,12 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
     def _actor_loss(
         self, batch: ChunkSamples, noise: StepNoise, q_loss: bool
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """``alpha * BC(theta)`` plus the Q-term of eq. 14 (without it, eq. 27).
+
+        :param batch: the minibatch
+        :param noise: the update's random draws (``z``: the Euler start of the Q-term's action)
+        :param q_loss: include the Q-term
+        """
         policy = self.policy
         bc = self._bc_term(batch, noise)
         loss = self.alpha * bc
@@ -119,8 +132,8 @@ class QCFQLNStep(FlowOffPolicyAlgorithm):
         if q_loss:
             obs = batch.observations
             actions = euler_integrate(policy.actor_bc_flow, obs, noise.z, policy.flow_steps)  # gradient through T steps
-            q_term, q_info = self._q_term(obs, actions)
-            loss = loss + q_term
+            q_loss_term, q_info = q_term(policy.critic, obs, actions)
+            loss = loss + q_loss_term
             info.update(q_info)
         return loss, info
 
