@@ -24,6 +24,7 @@ _LAZY.update(
         "reset_critic_and_warmup": "sb3_cfp.common.callbacks",
         "Checkpoint": "sb3_cfp.common.callbacks",
         "CheckpointError": "sb3_cfp.common.checkpoints",
+        "DivergenceError": "sb3_cfp.common.objective",
         "PhaseEvalCallback": "sb3_cfp.common.callbacks",
         "critic_mismatch": "sb3_cfp.diagnostics",
         "CriticMismatchCallback": "sb3_cfp.diagnostics",

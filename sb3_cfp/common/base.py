@@ -54,6 +54,7 @@ from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.compiled_update import CompiledUpdate
 from sb3_cfp.common.networks import polyak_update_
 from sb3_cfp.common.objective import (
+    DivergenceError,  # noqa: F401  (importable from here, where it was defined before)
     StepNoise,
     compiled_or_none,
     divergence_error,
