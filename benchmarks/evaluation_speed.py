@@ -4,7 +4,7 @@ Two evaluators of the same policy on the same env id, timed in turn (round robin
 
 - ``sequential``: the evaluator the experiments used before batching: one env, one ``policy.predict`` call per env
   step with a batch of one, the policy noise drawn from the global torch stream (seeded once per evaluation);
-- ``batched``: :func:`sb3_cfp.common.evaluation.evaluate_episodes` with ``--n-envs`` envs side by side and one policy
+- ``batched``: :func:`sb3_cfp.common.evaluation.evaluate_episodes` on ``--n-envs`` envs side by side, one policy
   call per step for all of them, each episode's noise from its own generator.
 
 The two protocols draw the policy noise differently, so their episodes are not the same ones; the script reports
@@ -91,11 +91,11 @@ def main() -> None:
     results: dict[str, Any] = {}
     for _ in range(args.rounds):
         old = sequential(model, one_env, args.episodes, args.seed)
-        new = evaluate_episodes(model.policy, make_env, args.episodes, args.seed, n_envs=args.n_envs, envs=envs)
+        new = evaluate_episodes(model.policy, envs, args.episodes, args.seed)
         times["sequential"].append(old["wall_s"])
         times["batched"].append(new["wall_s"])
         results = {"sequential": old, "batched": new}
-    single = evaluate_episodes(model.policy, make_env, args.episodes, args.seed, n_envs=1, envs=[one_env])
+    single = evaluate_episodes(model.policy, [one_env], args.episodes, args.seed)
     same = all(single[k] == results["batched"][k] for k in ("successes", "returns", "lengths"))
     median = {k: statistics.median(v) for k, v in times.items()}
     record = {

@@ -208,12 +208,11 @@ def test_critic_mismatch_all_variants(key: str) -> None:
 
 def test_critic_mismatch_values_match_critic_on_rollout() -> None:
     """The diagnostic scores the executed chunks: recompute Q from a replayed rollout with the same seed."""
-    from sb3_cfp.diagnostics.mismatch import as_vec_env, preserved_rng, rollout
+    from sb3_cfp.diagnostics.mismatch import as_vec_env, rollout
 
     model = ready(tiny_model("qcfql"))
     result = critic_mismatch(model, PointEnv(), n_episodes=3, seed=5, min_remaining=0, n_bootstrap=20)
-    with preserved_rng(5):
-        episodes = rollout(model, as_vec_env(PointEnv()), 3, 5)
+    episodes = rollout(model, as_vec_env(PointEnv()), 3, 5)
     pairs = build_pairs(episodes, model.horizon, model.gamma, 0, None)
     with th.no_grad():
         q = model.policy.critic(th.as_tensor(pairs.observations), th.as_tensor(pairs.chunks)).mean(0).numpy()
@@ -223,14 +222,14 @@ def test_critic_mismatch_values_match_critic_on_rollout() -> None:
         assert np.all(np.abs(ep.actions) <= 1.0)
 
 
-def test_critic_mismatch_vec_env_splits_episodes() -> None:
+def test_critic_mismatch_vec_env_runs_the_same_episodes() -> None:
+    """A DummyVecEnv runs episodes side by side; episode i is still the one seeded seed + i (not the first to end)."""
     model = ready(tiny_model("qc"))
-    env = DummyVecEnv([lambda: PointEnv(max_steps=2), lambda: PointEnv(max_steps=9)])
-    result = critic_mismatch(model, env, n_episodes=5, seed=0, min_remaining=0, n_bootstrap=20)
-    lengths = result.episodes["lengths"]
-    # env 0 runs (5 + 0) // 2 = 2 episodes, env 1 runs 3 (SB3's evaluate_policy split); stopping at the first 5
-    # completions would instead collect mostly the short episodes of env 0.
-    assert len(lengths) == 5 and sum(length <= 2 for length in lengths) == 2, lengths
+    one = critic_mismatch(model, PointEnv(max_steps=9), n_episodes=5, seed=0, min_remaining=0, n_bootstrap=20)
+    env = DummyVecEnv([lambda: PointEnv(max_steps=9)] * 2)
+    two = critic_mismatch(model, env, n_episodes=5, seed=0, min_remaining=0, n_bootstrap=20)
+    assert one.episodes["lengths"] == two.episodes["lengths"] and len(one.episodes["lengths"]) == 5
+    np.testing.assert_allclose(one.pairs["returns"], two.pairs["returns"], rtol=1e-6)
 
 
 def test_critic_mismatch_reproducible_and_leaves_rng_alone() -> None:

@@ -118,16 +118,17 @@ def test_phase_eval_callback_follows_the_protocol(tmp_path: Path, key: str) -> N
 
 
 @pytest.mark.parametrize("key", ["fql_cfp", "qc"])
-@pytest.mark.parametrize("eval_seed", [None, 7])
-def test_evaluations_do_not_change_training(key: str, eval_seed: int | None) -> None:
-    """Evaluating (with or without a seed) leaves the random streams of training as they were."""
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_evaluations_do_not_change_training(key: str, n_envs: int) -> None:
+    """Evaluating (on one env or side by side) leaves the random streams of training as they were."""
 
     def trained(callback: PhaseEvalCallback | None) -> list[th.Tensor]:
         model = make_model(key, offline_steps=4, warmup_steps=2, seed=3, learning_starts=2)
         model.learn(8, callback=callback)
         return [p.detach().clone() for p in model.policy.parameters()]
 
-    callback = PhaseEvalCallback(PointEnv(max_steps=5), n_eval_episodes=2, eval_freq=3, eval_seed=eval_seed)
+    env = DummyVecEnv([lambda: PointEnv(max_steps=5)] * n_envs)
+    callback = PhaseEvalCallback(env, n_eval_episodes=3, eval_freq=3, eval_seed=7)
     evaluated, plain = trained(callback), trained(None)
     assert len(callback.records) >= 3
     assert all(th.equal(a, b) for a, b in zip(evaluated, plain))

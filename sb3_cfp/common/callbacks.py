@@ -22,7 +22,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_cfp.common.checkpoints import isolated_rng, write_atomic
+from sb3_cfp.common.checkpoints import write_atomic
+from sb3_cfp.common.evaluation import evaluate_episodes, evaluation_envs
 from sb3_cfp.common.validation import check_count
 
 
@@ -346,23 +347,27 @@ class PhaseEvalCallback(PhaseCallback):
     """Evaluate the policy with the paper's protocol at the end of the offline phase, after the warm-up, every
     ``eval_freq`` online env steps (and optionally every ``eval_every_updates`` offline / warm-up updates).
 
-    The protocol: ``n_eval_episodes`` episodes of a separate env with the stochastic policy (``deterministic=False``
-    by default), chunks executed open loop, success read from the final step's ``info["is_success"]`` (or
-    ``info["success"]``). Built on SB3's :func:`~stable_baselines3.common.evaluation.evaluate_policy`. Each
-    evaluation is logged (``eval/success_rate``, ``eval/mean_reward``, with ``eval/phase``) and appended to
-    :attr:`records`; with ``log_path`` the records are also written (atomically) to that JSON file.
+    Each evaluation is :func:`~sb3_cfp.common.evaluation.evaluate_episodes`, the protocol every evaluator of the
+    package runs: ``n_eval_episodes`` episodes of the evaluation env with the stochastic policy, chunks executed open
+    loop, success read from the final step's ``info`` (``success``, else ``is_success``); episode ``i`` starts from
+    the env reset with seed ``eval_seed + i`` and draws its noise from a generator seeded the same way, at every
+    evaluation point (paired comparisons), and an evaluation leaves the random streams of training as they were. A
+    ``DummyVecEnv`` of several copies of the env runs that many episodes side by side with one policy call per step.
 
-    :param eval_env: the evaluation env
+    Each evaluation is logged (``eval/success_rate``, ``eval/mean_reward`` and ``eval/mean_ep_length``, SB3's
+    ``EvalCallback`` keys, with ``eval/phase``) and appended to :attr:`records`: where it ran (``label``, ``phase``,
+    ``offline_updates``, ``warmup_updates``, ``num_timesteps``, ``n_updates``) followed by its
+    :class:`~sb3_cfp.common.evaluation.EvaluationRecord`. With ``log_path`` the records are also written
+    (atomically) to that JSON file.
+
+    :param eval_env: the evaluation env: a gymnasium env or a ``DummyVecEnv`` of copies of one env
     :param n_eval_episodes: episodes per evaluation (the paper: 50)
     :param eval_freq: online env steps between evaluations (<= 0: none online); online step 0 is the evaluation
         after the warm-up (CFP) or after the offline phase (O2O)
     :param eval_every_updates: also evaluate every this many offline / warm-up updates (None: only at phase ends)
     :param deterministic: use the deterministic policy (the paper's protocol is stochastic)
     :param log_path: a JSON file for the records (None: keep them in memory only)
-    :param eval_seed: reseed the evaluation env and the policy's noise with this before every evaluation, so that
-        every evaluation point starts from the same initial states (paired comparisons); None: the env's random
-        stream runs on. Either way an evaluation runs inside :func:`~sb3_cfp.common.checkpoints.isolated_rng`: the
-        random streams of training are the same with or without evaluations
+    :param eval_seed: seed of evaluation episode 0 (episode ``i``: ``eval_seed + i``), the same at every point
     :param verbose: 1 prints each evaluation
     """
 
@@ -374,18 +379,13 @@ class PhaseEvalCallback(PhaseCallback):
         eval_every_updates: int | None = None,
         deterministic: bool = False,
         log_path: str | os.PathLike[str] | None = None,
-        eval_seed: int | None = None,
+        eval_seed: int = 0,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        from stable_baselines3.common.monitor import Monitor
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
-
-        if not isinstance(eval_env, VecEnv):
-            single = eval_env if isinstance(eval_env, Monitor) else Monitor(eval_env)
-            eval_env = DummyVecEnv([lambda: single])
         self.eval_env = eval_env
-        self.eval_seed = eval_seed
+        self.eval_envs = evaluation_envs(eval_env)
+        self.eval_seed = check_count("eval_seed", eval_seed, 0)
         self.n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes, 1)
         self.eval_freq = int(eval_freq)
         self.eval_every_updates = (
@@ -419,28 +419,10 @@ class PhaseEvalCallback(PhaseCallback):
         :param label: where in the run it happens (``after_offline``, ``after_warmup``, ``online``, ...)
         :return: the record
         """
-        from stable_baselines3.common.evaluation import evaluate_policy
-
-        successes: list[float] = []
-        if self.eval_seed is not None:
-            self.eval_env.seed(self.eval_seed)
-
-        def record_success(local: dict[str, Any], _: dict[str, Any]) -> None:
-            if local["done"]:
-                info = local["info"]
-                successes.append(float(bool(info.get("is_success", info.get("success", False)))))
-
-        with isolated_rng(self.eval_seed):
-            returns, lengths = evaluate_policy(
-                self.model,
-                self.eval_env,
-                n_eval_episodes=self.n_eval_episodes,
-                deterministic=self.deterministic,
-                return_episode_rewards=True,
-                callback=record_success,
-                warn=False,
-            )
         model = self.model
+        result = evaluate_episodes(
+            model.policy, self.eval_envs, self.n_eval_episodes, self.eval_seed, deterministic=self.deterministic
+        )
         record = {
             "label": label,
             "phase": str(model.phase),
@@ -448,20 +430,16 @@ class PhaseEvalCallback(PhaseCallback):
             "warmup_updates": model.warmup_updates,
             "num_timesteps": model.num_timesteps,
             "n_updates": model._n_updates,
-            "success_rate": float(np.mean(successes)) if successes else float("nan"),
-            "mean_return": float(np.mean(returns)),
-            "std_return": float(np.std(returns)),
-            "successes": successes,
-            "returns": [float(r) for r in returns],
-            "lengths": [int(n) for n in lengths],
+            **result,
         }
         self.records.append(record)
-        self.logger.record("eval/success_rate", record["success_rate"])
-        self.logger.record("eval/mean_reward", record["mean_return"])
+        self.logger.record("eval/success_rate", result["success_rate"])
+        self.logger.record("eval/mean_reward", result["return_mean"])
+        self.logger.record("eval/mean_ep_length", float(np.mean(result["lengths"])))
         self.logger.record("eval/phase", label)
         if self.log_path is not None:
             payload = json.dumps(self.records, indent=1).encode()
             write_atomic(self.log_path, lambda handle: handle.write(payload))
         if self.verbose >= 1:
-            print(f"[eval {label}] success {record['success_rate']:.2f} over {len(successes)} episodes")
+            print(f"[eval {label}] success {result['success_rate']:.2f} over {result['episodes']} episodes")
         return record

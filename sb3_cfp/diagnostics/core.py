@@ -607,7 +607,7 @@ class Episode:
     :param rewards: (T,) rewards
     :param terminated: ended in a terminal state
     :param truncated: cut by a time limit
-    :param success: the success flag of the last step's ``info`` (``is_success`` or ``success``); None when the
+    :param success: the success flag of the last step's ``info`` (``success``, else ``is_success``); None when the
         env reports none
     """
 

@@ -1,23 +1,22 @@
 """Critic-mismatch diagnostic of an SB3 flow model: roll its policy out, compare its critic with the returns.
 
-:func:`critic_mismatch` acts as the online phase does (open-loop chunks through ``policy.predict`` with the
-:class:`~sb3_cfp.common.chunking.ActionQueue` state and ``episode_start``, sampled noise), records the executed
-(scaled) actions, and measures the critic, its target and, optionally, a *reference* critic on the visited
+:func:`critic_mismatch` rolls the policy out with the evaluation protocol (:mod:`sb3_cfp.common.evaluation`:
+open-loop chunks, sampled noise, episode ``i`` seeded ``seed + i``), records the executed (scaled) actions, and
+measures the critic, its target and, optionally, a *reference* critic on the visited
 (state, chunk) pairs with :mod:`sb3_cfp.diagnostics.core`. The reference is what CFP would start online with: a
 fresh critic trained for ``reference_steps`` TD updates on the offline data, for the same (frozen) actor.
 
-The model's own state is not changed (the reference works on a deep copy of the policy), and the global numpy and
-torch random streams are restored afterwards; ``seed`` makes the rollouts and resamples reproducible.
+The model's own state is not changed (the reference works on a deep copy of the policy), and the global random
+streams are restored afterwards (:func:`~sb3_cfp.common.checkpoints.isolated_rng`); ``seed`` makes the rollouts
+and resamples reproducible.
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import dataclasses
 import json
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_cfp.common.checkpoints import isolated_rng
+from sb3_cfp.common.evaluation import evaluation_envs, run_episodes
 from sb3_cfp.common.networks import aggregate_q, polyak_update_, td_loss
 from sb3_cfp.diagnostics.core import (
     Episode,
@@ -119,89 +120,32 @@ def env_time_limit(env: VecEnv) -> int | None:
     return max(limits) if limits else None
 
 
-@contextlib.contextmanager
-def preserved_rng(seed: int | None, device: th.device | str = "cpu") -> Iterator[None]:
-    """Seed numpy's and torch's global generators inside the block, restore the caller's state after it.
-
-    :param seed: seed for the block (None: leave the generators as they are, still restored after)
-    :param device: the model's device (its CUDA generator is forked too)
-    """
-    np_state = np.random.get_state()
-    device = th.device(device)
-    devices = [device.index or 0] if device.type == "cuda" else []
-    with th.random.fork_rng(devices=devices):
-        if seed is not None:
-            np.random.seed(seed)
-            th.manual_seed(seed)
-        try:
-            yield
-        finally:
-            np.random.set_state(np_state)
-
-
 # ---------------------------------------------------------------------------- rollouts and critics
 def rollout(model: Any, env: VecEnv, n_episodes: int, seed: int | None = None) -> list[Episode]:
-    """Act with the model's policy as its online phase does and record ``n_episodes`` episodes.
+    """Act with the model's policy and record ``n_episodes`` episodes, with the evaluation protocol
+    (:func:`~sb3_cfp.common.evaluation.run_episodes`): episode ``i`` starts from the env reset with seed
+    ``seed + i`` and draws its noise (sampled, as in training) from a generator seeded the same way.
 
-    With several envs, env ``i`` runs ``(n_episodes + i) // n_envs`` episodes (as SB3's ``evaluate_policy``), so
-    short episodes are not over-represented.
-
-    :param model: the model (its ``policy.predict`` acts; noise is sampled, as in training)
-    :param env: the VecEnv
+    :param model: the model
+    :param env: a ``DummyVecEnv`` of copies of one env (that many episodes run side by side)
     :param n_episodes: number of episodes
-    :param seed: env seed (``env.seed(seed)`` before the reset)
-    :return: the episodes, in completion order
+    :param seed: seed of episode 0 (None: a fresh one from the operating system's entropy)
+    :return: the episodes, episode ``i`` at index ``i``
     """
-    policy = model.policy
-    n_envs = env.num_envs
-    targets = np.array([(n_episodes + i) // n_envs for i in range(n_envs)])
-    done_counts = np.zeros(n_envs, dtype=int)
-    if seed is not None:
-        env.seed(seed)
-    obs = env.reset()
-    state = None
-    episode_start = np.ones(n_envs, dtype=bool)
-    buffers: list[dict[str, list[np.ndarray]]] = [{"obs": [], "act": [], "rew": []} for _ in range(n_envs)]
-    episodes: list[Episode] = []
-    while np.any(done_counts < targets):
-        actions, state = policy.predict(obs, state=state, episode_start=episode_start)
-        scaled = policy.scale_action(actions)
-        new_obs, rewards, dones, infos = env.step(actions)
-        for i in range(n_envs):
-            if done_counts[i] >= targets[i]:
-                continue
-            buf = buffers[i]
-            buf["obs"].append(np.asarray(obs[i], dtype=np.float32).reshape(-1))
-            buf["act"].append(np.asarray(scaled[i], dtype=np.float32).reshape(-1))
-            buf["rew"].append(np.float64(rewards[i]))
-            if dones[i]:
-                truncated = bool(infos[i].get("TimeLimit.truncated", False))
-                episodes.append(
-                    Episode(
-                        observations=np.stack(buf["obs"]),
-                        actions=np.stack(buf["act"]),
-                        rewards=np.asarray(buf["rew"], dtype=np.float64),
-                        terminated=not truncated,
-                        truncated=truncated,
-                        success=success_flag(infos[i]),
-                    )
-                )
-                done_counts[i] += 1
-                buffers[i] = {"obs": [], "act": [], "rew": []}
-        episode_start = np.asarray(dones, dtype=bool)
-        obs = new_obs
-    return episodes
-
-
-def success_flag(info: dict[str, Any]) -> bool | None:
-    """The success flag of an episode's last ``info`` (``is_success``, else ``success``), None if it has neither.
-
-    :param info: the last step's info
-    """
-    for key in ("is_success", "success"):
-        if key in info:
-            return bool(info[key])
-    return None
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
+    ran = run_episodes(model.policy, evaluation_envs(env), n_episodes, seed, record_steps=True)
+    return [
+        Episode(
+            observations=np.stack(episode.observations),  # type: ignore[arg-type]
+            actions=np.stack(episode.actions),  # type: ignore[arg-type]
+            rewards=np.asarray(episode.rewards, dtype=np.float64),
+            terminated=not episode.truncated,
+            truncated=episode.truncated,
+            success=episode.success,
+        )
+        for episode in ran
+    ]
 
 
 def success_rate(episodes: list[Episode]) -> float | None:
@@ -403,8 +347,8 @@ def critic_mismatch(
 
     :param model: an sb3_cfp flow model with a trained critic (an O2O model after ``pretrain()``, a CFP model
         after its warm-up, any model online)
-    :param env: the env it acts in (an Env, a VecEnv or an env id); its spaces must equal the model's. Use a
-        separate instance, not the model's training env: the rollouts reset it
+    :param env: the env it acts in (an Env, a ``DummyVecEnv`` of copies of one env, or an env id); its spaces must
+        equal the model's. Use a separate instance, not the model's training env: the rollouts reset it
     :param n_episodes: episodes to roll out (>= 1; the recommendation needs ``rule.min_episodes``)
     :param seed: seeds the env, the policy noise and the bootstrap (None: unseeded)
     :param tail_tol: truncation rule: use a pair only if the missing tail of its return weighs at most this,
@@ -430,7 +374,7 @@ def critic_mismatch(
     gamma, horizon, q_agg = float(model.gamma), int(model.horizon), str(model.q_agg)
     min_rem = int(min_remaining) if min_remaining is not None else min_remaining_steps(gamma, tail_tol)
     limit = time_limit if time_limit is not None else env_time_limit(vec_env)
-    with preserved_rng(seed, model.device):
+    with isolated_rng(seed):
         try:
             episodes = rollout(model, vec_env, int(n_episodes), seed)
         finally:

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from sb3_cfp.common.evaluation import episode_success, evaluate_episodes
+from sb3_cfp.common.evaluation import EvaluationRecord, evaluate_episodes
 
-__all__ = ["Evaluator", "episode_success"]
+__all__ = ["Evaluator"]
 
 
 class Evaluator:
@@ -39,16 +39,15 @@ class Evaluator:
 
         return gym.make(self.env_id, **self.env_kwargs)
 
-    def evaluate(self, model: Any) -> dict[str, Any]:
-        """Run the episodes; returns success rate, mean return and the per-episode values.
+    def evaluate(self, model: Any) -> EvaluationRecord:
+        """Run the episodes (:func:`~sb3_cfp.common.evaluation.evaluate_episodes`).
 
         :param model: an SB3 model with a flow policy
+        :return: success rate, mean return and the per-episode values
         """
         while len(self._envs) < self.n_envs:
             self._envs.append(self._make_env())
-        return evaluate_episodes(
-            model.policy, self._make_env, self.episodes, self.seed, n_envs=self.n_envs, envs=self._envs
-        )
+        return evaluate_episodes(model.policy, self._envs, self.episodes, self.seed)
 
     def close(self) -> None:
         """Close the envs."""
