@@ -18,9 +18,11 @@ import pathlib
 import re
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cfp.common.checkpoints import write_atomic
 from sb3_cfp.common.evaluation import evaluate_episodes, evaluation_envs
@@ -373,7 +375,7 @@ class PhaseEvalCallback(PhaseCallback):
 
     def __init__(
         self,
-        eval_env: Any,
+        eval_env: gym.Env | VecEnv,
         n_eval_episodes: int = 50,
         eval_freq: int = 100_000,
         eval_every_updates: int | None = None,

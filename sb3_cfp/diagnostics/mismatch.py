@@ -290,7 +290,7 @@ class CriticMismatchResult:
             f"{self.table.n_episodes} episodes, {self.table.n_pairs} pairs "
             f"(h={s['horizon']}, gamma={s['gamma']}, q_agg={s['q_agg']}, min_remaining={s['min_remaining']})",
             f"returns: std {self.table.return_std:.4g}; episodes: mean length {self.episodes['mean_length']:.1f}, "
-            f"mean return {self.episodes['mean_return']:.4g}, terminated {100 * self.episodes['terminated']:.0f}%"
+            f"mean return {self.episodes['return_mean']:.4g}, terminated {100 * self.episodes['terminated']:.0f}%"
             f"{success}",
             f"{int(100 * s['confidence'])}% CIs from {s['n_bootstrap']} episode resamples",
             "",
@@ -450,7 +450,7 @@ def critic_mismatch(
         episodes={
             "n": len(episodes),
             "mean_length": float(lengths.mean()),
-            "mean_return": float(np.mean([e.rewards.sum() for e in episodes])),
+            "return_mean": float(np.mean([e.rewards.sum() for e in episodes])),
             "terminated": float(np.mean([e.terminated for e in episodes])),
             "truncated": float(np.mean([e.truncated for e in episodes])),
             "success_rate": success_rate(episodes),

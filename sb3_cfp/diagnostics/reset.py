@@ -47,7 +47,7 @@ def start_summary(result: CriticMismatchResult, model: Any) -> dict[str, Any]:
         "episodes": n,
         "success_rate": rate,
         "success_ci95": None if rate is None else list(wilson_interval(round(rate * n), n)),
-        "mean_return": episodes["mean_return"],
+        "return_mean": episodes["return_mean"],
         "q_mean_visited": float(result.pairs[CRITIC].mean()),
         "return_mean_visited": float(result.pairs["returns"].mean()),
         "pairs": result.table.n_pairs,
