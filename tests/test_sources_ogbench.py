@@ -16,6 +16,7 @@ from sb3_cfp.datasets import DatasetError, load_dataset  # noqa: E402
 from sb3_cfp.sources.ogbench import facts  # noqa: E402
 from sb3_cfp.sources.ogbench import generate as gen  # noqa: E402
 from sb3_cfp.sources.ogbench import load as ogb  # noqa: E402
+from sb3_cfp.sources.ogbench.episodes import split_sizes, write_npz_atomic  # noqa: E402
 
 TASK2 = "cube-double-play-singletask-task2-v0"
 TRAIN = "cube-double-play-v0.npz"
@@ -75,7 +76,7 @@ def test_parse_ids_and_domains() -> None:
     assert facts.domain_of("cube-quadruple-play-v0") == "cube-quadruple"
     with pytest.raises(ValueError, match="unknown OGBench domain"):
         facts.domain_of("cube-double-play-singletask-task9-v0")
-    assert gen.split_sizes(2) == (2, 1) and gen.split_sizes(1000) == (1000, 100) and gen.split_sizes(25) == (25, 2)
+    assert split_sizes(2) == (2, 1) and split_sizes(1000) == (1000, 100) and split_sizes(25) == (25, 2)
 
 
 # ---------------------------------------------------------------------------------------------------- generator
@@ -145,14 +146,14 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path, monkeypatch: pyt
 
     monkeypatch.setattr(np, "savez_compressed", failing_savez)
     with pytest.raises(KeyboardInterrupt):
-        gen.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
+        write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
     assert list(tmp_path.iterdir()) == []  # neither official file nor temp files
     monkeypatch.setattr(np, "savez_compressed", real_savez)
-    gen.write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
+    write_npz_atomic({tmp_path / "a-val.npz": arrays, tmp_path / "a.npz": arrays})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-val.npz", "a.npz"]
     with pytest.raises(FileExistsError):
-        gen.write_npz_atomic({tmp_path / "a.npz": arrays})
-    gen.write_npz_atomic({tmp_path / "a.npz": {"y": np.ones(3)}}, overwrite=True)
+        write_npz_atomic({tmp_path / "a.npz": arrays})
+    write_npz_atomic({tmp_path / "a.npz": {"y": np.ones(3)}}, overwrite=True)
     assert _raw(tmp_path / "a.npz").keys() == {"y"}
 
 

@@ -13,6 +13,7 @@ pytest.importorskip("ogbench")
 from sb3_cfp.sources.ogbench import demos  # noqa: E402
 from sb3_cfp.sources.ogbench import generate as gen  # noqa: E402
 from sb3_cfp.sources.ogbench import load as ogb  # noqa: E402
+from sb3_cfp.sources.ogbench.episodes import episode_seeds  # noqa: E402
 
 TASK1 = "cube-double-play-singletask-task1-v0"
 TRAIN = "cube-double-play-v0.npz"
@@ -64,9 +65,9 @@ def test_demos_solve_the_task_and_the_loader_sees_the_goal(demo_dir: Path) -> No
 def test_demos_are_seeded(demo_dir: Path, tmp_path: Path) -> None:
     collector = demos.TaskDemoCollector(TASK1, noise=0.1)
     try:
-        first, _ = collector.rollout(*gen.episode_seeds(0, "train", 0))
-        again, _ = collector.rollout(*gen.episode_seeds(0, "train", 0))
-        other, _ = collector.rollout(*gen.episode_seeds(1, "train", 0))
+        first, _ = collector.rollout(*episode_seeds(0, "train", 0))
+        again, _ = collector.rollout(*episode_seeds(0, "train", 0))
+        other, _ = collector.rollout(*episode_seeds(1, "train", 0))
     finally:
         collector.close()
     for key in first:

@@ -36,7 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_cfp.common.validation import check_count, check_offline_ratio, check_real
+from sb3_cfp.common.checks import check_count, check_offline_ratio, check_real
 
 
 class ChunkSamples(NamedTuple):

@@ -12,8 +12,8 @@ from collections.abc import Sequence
 import torch as th
 from torch import nn
 
+from sb3_cfp.common.checks import check_count
 from sb3_cfp.common.networks import build_mlp, first_layer_term, mlp_forward
-from sb3_cfp.common.validation import check_count
 
 
 class VelocityField(nn.Module):

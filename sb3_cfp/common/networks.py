@@ -16,8 +16,8 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_cfp.common.checks import check_q_agg
 from sb3_cfp.common.precision import cast, compute_dtype, gelu_tanh
-from sb3_cfp.common.validation import check_q_agg
 
 LAYER_NORM_EPS = 1e-6
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch as th
 from torch.nn import functional as F
 
-from sb3_cfp.common.validation import user_stacklevel
+from sb3_cfp.common.checks import user_stacklevel
 
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 

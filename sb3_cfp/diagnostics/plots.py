@@ -6,7 +6,7 @@ matplotlib with the Agg backend only.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import matplotlib
 
@@ -16,15 +16,22 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sb3_cfp.common.figures import save_figure  # noqa: E402
-from sb3_cfp.diagnostics.core import bias_by_time  # noqa: E402
-
-if TYPE_CHECKING:
-    from sb3_cfp.diagnostics.mismatch import CriticMismatchResult
+from sb3_cfp.diagnostics.core import MetricTable, Recommendation, bias_by_time  # noqa: E402
 
 COLORS = {"critic": "#d95f02", "critic_target": "#7570b3", "reference": "#1b9e77"}
 
 
-def plot_result(result: CriticMismatchResult, path: Path) -> Path:
+class MismatchFigureData(Protocol):
+    """What the figure reads of a :class:`~sb3_cfp.diagnostics.mismatch.CriticMismatchResult` (named by its fields
+    here, so that this module does not import the one that calls it)."""
+
+    settings: dict[str, Any]
+    table: MetricTable
+    recommendation: Recommendation
+    pairs: dict[str, np.ndarray]
+
+
+def plot_result(result: MismatchFigureData, path: Path) -> Path:
     """Left: each critic's Q against the return G on the same pairs (the diagonal is a calibrated critic).
     Right: mean ``Q - G`` over bins of the chunk start step.
 

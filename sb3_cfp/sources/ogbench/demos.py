@@ -29,14 +29,14 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp.datasets.provenance import DEMOS_FILE
-from sb3_cfp.sources.ogbench.facts import DOMAINS, OGBenchId, parse_ogbench_id
-from sb3_cfp.sources.ogbench.generate import (
-    _FILE_DTYPES,
-    _check_no_overwrite,
+from sb3_cfp.sources.ogbench.episodes import (
+    FILE_DTYPES,
+    check_no_overwrite,
     episode_seeds,
     split_sizes,
     write_npz_atomic,
 )
+from sb3_cfp.sources.ogbench.facts import DOMAINS, OGBenchId, parse_ogbench_id
 
 CUBE_DOMAINS: tuple[str, ...] = tuple(name for name in DOMAINS if name.startswith("cube-"))
 """The domains the cube oracle can demonstrate."""
@@ -167,7 +167,7 @@ class TaskDemoCollector:
             rows["qpos"].append(info["prev_qpos"])
             rows["qvel"].append(info["prev_qvel"])
             ob = next_ob
-        return {k: np.asarray(v, dtype=_FILE_DTYPES[k]) for k, v in rows.items()}, bool(info["success"])
+        return {k: np.asarray(v, dtype=FILE_DTYPES[k]) for k, v in rows.items()}, bool(info["success"])
 
     def close(self) -> None:
         self.env.close()
@@ -210,7 +210,7 @@ def generate_task_demos(
     spec = check_cube_task(env_id).spec
     out = Path(out_dir).expanduser()
     train_path, val_path, meta_path = out / spec.train_file_name, out / spec.val_file_name, out / METADATA_FILE
-    _check_no_overwrite([train_path, val_path, meta_path], overwrite)
+    check_no_overwrite([train_path, val_path, meta_path], overwrite)
     collector = TaskDemoCollector(env_id, noise, noise_smoothing, max_episode_steps)
     from tqdm import tqdm
 

@@ -28,24 +28,20 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp.parallel import SINGLE_THREAD_ENV, process_pool
-from sb3_cfp.sources.ogbench.facts import DATA_DIR, DOMAINS, SPLITS, Domain, domain_of
+from sb3_cfp.sources.ogbench.episodes import (
+    FILE_DTYPES,
+    check_no_overwrite,
+    episode_seeds,
+    split_sizes,
+    write_npz_atomic,
+)
+from sb3_cfp.sources.ogbench.facts import DATA_DIR, DOMAINS, Domain, domain_of
 
 ORACLE_NOISE = 0.1
 ORACLE_NOISE_SMOOTHING = 0.5
 DEFAULT_MAX_EPISODE_STEPS = 1001
 SCENE_MAX_ATTEMPTS = 100
 """Upper bound on scene redos of one episode (upstream retries forever; none was seen in 30 episodes)."""
-
-
-def split_sizes(num_episodes: int) -> tuple[int, int]:
-    """Number of (train, val) episodes: val is ``num_episodes // 10`` but at least 1 (an empty val file crashes
-    ogbench's loader).
-
-    :param num_episodes: number of train episodes, >= 1
-    """
-    if num_episodes < 1:
-        raise ValueError(f"num_episodes must be >= 1, got {num_episodes}")
-    return num_episodes, max(1, num_episodes // 10)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,24 +76,6 @@ class GenerationResult:
     num_steps: int
     num_redos: int
     seconds: float
-
-
-def episode_seeds(seed: int, split: str, index: int, attempt: int = 0) -> tuple[int, int]:
-    """The ``(env_seed, numpy_seed)`` of one episode attempt, derived from the base seed only.
-
-    ``env_seed`` goes to ``env.reset(seed=...)`` (scene layout, targets), ``numpy_seed`` to the global
-    ``np.random`` that the oracles draw their plans and noise from.
-
-    :param seed: base seed, >= 0
-    :param split: ``"train"`` or ``"val"`` (separate streams, so the train episodes of a small set are a prefix of
-        those of a larger one)
-    :param index: episode index within the split
-    :param attempt: redo counter (scene health check)
-    """
-    if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
-    state = np.random.SeedSequence([seed, SPLITS.index(split), index, attempt]).generate_state(2)
-    return int(state[0]), int(state[1])
 
 
 def draw_p_stack(spec: Domain) -> float:
@@ -223,20 +201,11 @@ class PlayCollector:
                 f"{self.spec.name}: an episode ended after {len(rows['terminals'])} steps, expected "
                 f"{self.max_episode_steps} (terminate_at_goal=False should only truncate)"
             )
-        return {k: np.asarray(v, dtype=_FILE_DTYPES[k]) for k, v in rows.items()}
+        return {k: np.asarray(v, dtype=FILE_DTYPES[k]) for k, v in rows.items()}
 
     def close(self) -> None:
         self.env.close()
 
-
-_FILE_DTYPES: dict[str, Any] = {
-    "observations": np.float32,
-    "actions": np.float32,
-    "terminals": bool,
-    "qpos": np.float32,
-    "qvel": np.float32,
-    "button_states": np.int64,
-}
 
 _WORKER_COLLECTOR: PlayCollector | None = None
 
@@ -288,40 +257,6 @@ class _SplitArrays:
             self.arrays[key][start : start + self.episode_length] = value
 
 
-def write_npz_atomic(files: Mapping[Path, Mapping[str, np.ndarray]], overwrite: bool = False) -> None:
-    """Write several ``.npz`` files (``np.savez_compressed``) so that none is ever half-written.
-
-    Every file is first written to a hidden temporary file in the same directory; only when all are complete are
-    they renamed into place, in the given order (put the train file last: its presence implies the val file's).
-
-    :param files: target path -> arrays, in rename order
-    :param overwrite: replace existing files; otherwise an existing target raises ``FileExistsError``
-    """
-    _check_no_overwrite(list(files), overwrite)
-    temps: dict[Path, Path] = {}
-    try:
-        for path, arrays in files.items():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            temps[path] = tmp
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-        _check_no_overwrite(list(files), overwrite)
-        for path, tmp in temps.items():
-            os.replace(tmp, path)
-    finally:
-        for tmp in temps.values():
-            tmp.unlink(missing_ok=True)
-
-
-def _check_no_overwrite(paths: Sequence[Path], overwrite: bool) -> None:
-    existing = [str(p) for p in paths if p.exists()]
-    if existing and not overwrite:
-        raise FileExistsError(f"refusing to overwrite existing file(s) {existing}; pass overwrite=True (--overwrite)")
-
-
 def generate_play_dataset(
     env: str,
     out_dir: str | os.PathLike[str] | None = None,
@@ -359,7 +294,7 @@ def generate_play_dataset(
         raise ValueError(f"seed must be >= 0, got {seed}")
     out = DATA_DIR.resolve(out_dir)
     train_path, val_path = out / spec.train_file_name, out / spec.val_file_name
-    _check_no_overwrite([train_path, val_path], overwrite)
+    check_no_overwrite([train_path, val_path], overwrite)
 
     jobs = [EpisodeJob("train", i) for i in range(num_train)] + [EpisodeJob("val", i) for i in range(num_val)]
     splits = {"train": _SplitArrays(num_train, max_episode_steps), "val": _SplitArrays(num_val, max_episode_steps)}
