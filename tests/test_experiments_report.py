@@ -10,7 +10,7 @@ import pytest
 from helpers import assert_readable, record_saved_figures
 from scipy import stats
 
-from sb3_cfp.experiments.checkpoints import write_json
+from sb3_cfp.common.atomic import write_json
 from sb3_cfp.experiments.grid import load_grid
 from sb3_cfp.experiments.report import curve_points, data_label, load_results, read_run, write_report
 from sb3_cfp.experiments.store import StatusFile, claim, run_dir

@@ -1,4 +1,5 @@
-"""What a saved model knows about itself, atomic writes, and the random-number state of exact resumption.
+"""What a saved model knows about itself and the random-number state of exact resumption (the atomic writes are
+:mod:`sb3_cfp.common.atomic`).
 
 Every zip written by an sb3-cfp algorithm carries a small header in its ``data`` entry
 (``{"class": "FQL_CFP", "version": "0.2.0", "format": 2}``). Loading checks it before anything else, so a file
@@ -21,12 +22,13 @@ import pickle
 import random
 import zipfile
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import torch as th
 
+from sb3_cfp.common.atomic import write_atomic as write_atomic  # re-exported: base and callbacks import it here
 from sb3_cfp.version import __version__
 
 FORMAT_VERSION = 2
@@ -300,34 +302,6 @@ def zip_path(path: str | os.PathLike[str]) -> pathlib.Path:
     """
     location = pathlib.Path(path)
     return location if location.suffix else location.with_suffix(".zip")
-
-
-def write_atomic(path: str | os.PathLike[str], write: Callable[[io.BufferedWriter], None]) -> pathlib.Path:
-    """Write a file through a temporary file in the same directory, flushed to disk, then rename it into place.
-
-    A process killed in the middle leaves the previous file intact (and at worst a hidden ``.tmp`` file). A write
-    that fails (a full disk, a file size limit) removes the temporary file and leaves the previous file as it was.
-
-    :param path: the target
-    :param write: writes the content into the open binary file it is given
-    :return: the target path
-    :raises OSError: (with the original ``errno``) naming the file and saying that the previous one is kept
-    """
-    target = pathlib.Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, target)
-    except OSError as exc:
-        kept = "the previous file is unchanged" if target.exists() else "no earlier file existed"
-        raise OSError(exc.errno, f"writing {str(target)!r} failed ({exc.strerror or exc}); {kept}") from exc
-    finally:
-        tmp.unlink(missing_ok=True)
-    return target
 
 
 def capture_rng_state(buffer: Any = None) -> dict[str, Any]:

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cfp.common.atomic import write_json
+
 PHASE_ORDER: tuple[str, ...] = ("offline", "warmup", "online")
 BUFFER_FIELDS: tuple[str, ...] = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
@@ -242,16 +244,3 @@ def restore_online_buffer(buffer: Any, state: dict[str, np.ndarray]) -> None:
         if getattr(buffer, "handle_timeout_termination", False):
             buffer.timeouts[newest][open_episode] = 1.0
         buffer.dones[newest][open_episode] = 1.0
-
-
-def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically (:func:`sb3_cfp.common.checkpoints.write_atomic`: a temporary file flushed to disk, then
-    renamed into place).
-
-    :param path: target file
-    :param data: JSON-compatible data
-    """
-    from sb3_cfp.common.checkpoints import write_atomic
-
-    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
-    write_atomic(path, lambda handle: handle.write(text.encode()))

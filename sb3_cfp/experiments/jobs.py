@@ -243,7 +243,7 @@ class OfflineCurve:
         :param model: the model in (or at the end of) its offline phase
         :param records: the job's records
         """
-        from sb3_cfp.experiments.checkpoints import write_json
+        from sb3_cfp.common.atomic import write_json
 
         points = records.setdefault("offline_curve", [])
         updates = int(model.offline_updates)
@@ -307,7 +307,7 @@ def share_offline_evaluation(pretrained_dir: Path, config: Any, entry: dict[str,
     :param config: the run that evaluated it
     :param entry: its :func:`evaluation_entry`
     """
-    from sb3_cfp.experiments.checkpoints import write_json
+    from sb3_cfp.common.atomic import write_json
 
     path = offline_evaluation_path(pretrained_dir, config)
     from sb3_cfp.datasets.provenance import file_sha256
@@ -338,7 +338,8 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
 
     :param job: ``{"job_id", "kind": "pretrain", "dir", "config", "shared_by"}``
     """
-    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta, write_json
+    from sb3_cfp.common.atomic import write_json
+    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta
     from sb3_cfp.experiments.grid import RunConfig
     from sb3_cfp.experiments.store import StatusFile, has_pretrained_model
 
@@ -546,7 +547,7 @@ class _Run:
         save_checkpoint(self.model, self.checkpoint_dir, extra=self.records)
 
     def _write_records(self) -> None:
-        from sb3_cfp.experiments.checkpoints import write_json
+        from sb3_cfp.common.atomic import write_json
 
         write_json(self.folder / "evaluations.json", self.records)
 
@@ -658,7 +659,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
 
     :param job: ``{"job_id", "kind": "run", "dir", "config", "pretrained_dir"}``
     """
-    from sb3_cfp.experiments.checkpoints import write_json
+    from sb3_cfp.common.atomic import write_json
     from sb3_cfp.experiments.store import StatusFile, is_done, read_json
 
     run = _Run(job)

@@ -28,7 +28,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-from sb3_cfp.experiments.checkpoints import write_json
+from sb3_cfp.common.atomic import write_json
 from sb3_cfp.experiments.grid import Grid, describe_runs
 from sb3_cfp.experiments.jobs import execute
 from sb3_cfp.experiments.store import (

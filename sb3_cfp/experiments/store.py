@@ -39,7 +39,7 @@ from typing import Any
 import yaml
 from filelock import FileLock, Timeout
 
-from sb3_cfp.experiments.checkpoints import write_json
+from sb3_cfp.common.atomic import write_json
 from sb3_cfp.experiments.grid import Grid, GridError, RunConfig
 
 RESULTS_FORMAT = "sb3_cfp.experiments/results/1"

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sb3_cfp.toy.experiment import QUICK_CONFIG, ToyConfig, format_summary, results_to_json, run_seed, write_json
+from sb3_cfp.common.atomic import write_json
+from sb3_cfp.toy.experiment import QUICK_CONFIG, ToyConfig, format_summary, results_to_json, run_seed
 from sb3_cfp.toy.mdp import PAPER_MDP
 from sb3_cfp.toy.plots import plot_mdp_graph, plot_q_heatmaps, plot_rmse_curves
 
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - start
     record = results_to_json(config, results, seconds, PAPER_MDP)
     out: Path = args.out
-    write_json(record, out / "toy_results.json")
+    write_json(out / "toy_results.json", record, indent=1, allow_nan=False)  # NaN-free: only valid edges are kept
     if not args.no_plots:
         rmse = {name: np.asarray(record["rmse"][name]) for name in ("o2o", "cfp")}
         plot_rmse_curves(record["steps"], rmse, out / "rmse_curves.png")

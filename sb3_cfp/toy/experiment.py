@@ -31,12 +31,10 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import math
 import platform
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -587,17 +585,6 @@ def results_to_json(
             for r in results
         ],
     }
-
-
-def write_json(record: dict[str, Any], path: Path) -> None:
-    """Write the record (NaN-free by construction: only valid edges are serialised).
-
-    :param record: the JSON record
-    :param path: output file
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(record, indent=1, allow_nan=False)
-    path.write_text(text + "\n")
 
 
 def format_summary(summary: dict[str, Any], seconds: float) -> str:
