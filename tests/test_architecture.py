@@ -1,9 +1,13 @@
-"""The import graph of the package follows the rule table of docs/architecture.md (lazy imports included)."""
+"""The import graph of the package follows the rule table of docs/architecture.md (lazy imports included), has no
+cycle, and the toy stands apart from Stable-Baselines3."""
 
 from __future__ import annotations
 
 import ast
+import graphlib
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,6 +89,15 @@ def package_edges() -> dict[str, set[str]]:
     return {module_name(f): imported_modules(f, known) for f in files}
 
 
+def import_cycle(edges: dict[str, set[str]]) -> list[str]:
+    """One cycle of the import graph (``[a, b, ..., a]``), or ``[]`` when it has none."""
+    try:
+        graphlib.TopologicalSorter({source: targets & edges.keys() for source, targets in edges.items()}).prepare()
+    except graphlib.CycleError as error:
+        return list(error.args[1])
+    return []
+
+
 def test_rule_table_is_read() -> None:
     modules, allowed = read_rules(RULES_DOC.read_text())
     assert {"datasets", "sources", "common", "algorithms", "registry", "zoo", "toy"} <= set(modules)
@@ -105,6 +118,7 @@ def test_import_graph_follows_the_layers() -> None:
         ("sb3_cfp.datasets.core", "sb3_cfp.common.networks"),  # the data layer imports nothing above it
         ("sb3_cfp.sources.ogbench.env", "sb3_cfp.fql.fql"),
         ("sb3_cfp.toy.experiment", "sb3_cfp.common.base"),  # toy may use the flow maths only
+        ("sb3_cfp.toy.networks", "sb3_cfp.common.validation"),  # validation imports the buffer, hence SB3
         ("sb3_cfp.fql.fql", "sb3_cfp.zoo.tables"),
     ],
 )
@@ -121,3 +135,36 @@ def test_lazy_imports_are_seen(tmp_path: Path) -> None:
         "sb3_cfp.sources.ogbench.load",
         "sb3_cfp.zoo.tables",
     }
+
+
+def test_import_graph_has_no_cycle() -> None:
+    """No module imports, directly or through others, a module that imports it back: not inside a room (the rule
+    table allows those edges) and not across rooms. Lazy and ``TYPE_CHECKING`` imports count, since they only hide
+    a cycle."""
+    edges = package_edges()
+    cycle = import_cycle(edges)
+    assert not cycle, " -> ".join(cycle)
+
+
+@pytest.mark.parametrize(
+    "edges",
+    [
+        {"sb3_cfp.a": {"sb3_cfp.b"}, "sb3_cfp.b": {"sb3_cfp.a"}},
+        {"sb3_cfp.a": {"sb3_cfp.b"}, "sb3_cfp.b": {"sb3_cfp.c"}, "sb3_cfp.c": {"sb3_cfp.a", "sb3_cfp.d"}},
+    ],
+)
+def test_cycle_checker_finds_cycles(edges: dict[str, set[str]]) -> None:
+    cycle = import_cycle(edges)
+    assert cycle[0] == cycle[-1] and set(cycle) <= set(edges)
+    assert not import_cycle({"sb3_cfp.a": {"sb3_cfp.b"}, "sb3_cfp.b": {"numpy"}})
+
+
+def test_toy_does_not_load_stable_baselines3() -> None:
+    """Every module of the toy imports, in a fresh interpreter, without Stable-Baselines3 (gymnasium is loaded by
+    ``import sb3_cfp`` itself, which registers the sources' env ids)."""
+    toy = sorted(module_name(f) for f in (PACKAGE / "toy").glob("*.py"))
+    imports = "".join(f"import {module}\n" for module in toy)
+    code = f"{imports}import sys\nprint('stable_baselines3' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False", "importing the toy loads stable_baselines3"
