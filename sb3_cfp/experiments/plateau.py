@@ -19,12 +19,15 @@ With fewer than 3 seeds no interval is computed and the table says so: the rule 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+
+from sb3_cfp.experiments.report.stats import DEFAULT_REPS, mean_interval, paired_interval
+from sb3_cfp.experiments.report.tables import markdown, pct
 
 MIN_SEEDS = 3
 """Seeds the plateau rule needs (fewer: the table gives the curve without a verdict)."""
@@ -74,19 +77,16 @@ def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
 
 
 def paired_rise_interval(later: np.ndarray, earlier: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
-    """Mean of ``later - earlier`` over seeds and its 95% percentile-bootstrap interval (scipy, 2,000 resamples).
+    """Mean of ``later - earlier`` over seeds and its 95% percentile-bootstrap interval (the report's
+    :func:`~sb3_cfp.experiments.report.stats.paired_interval`, :data:`~sb3_cfp.experiments.report.stats.DEFAULT_REPS`
+    resamples).
 
     :param later: success per seed at the later point
     :param earlier: success per seed at the earlier point (same seed order)
     :param seed: seed of the resampling
     """
-    diff = np.asarray(later, dtype=float) - np.asarray(earlier, dtype=float)
-    if np.all(diff == diff[0]):
-        return float(diff[0]), float(diff[0]), float(diff[0])
-    result = stats.bootstrap(
-        (diff,), np.mean, confidence_level=0.95, n_resamples=2000, method="percentile", random_state=seed
-    )
-    return float(diff.mean()), float(result.confidence_interval.low), float(result.confidence_interval.high)
+    mean, (low, high) = paired_interval(later, earlier, DEFAULT_REPS, seed)
+    return mean, low, high
 
 
 def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
@@ -104,14 +104,10 @@ def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
     result: dict[str, Any] = {"seeds": int(len(table)), "points": points}
     means, lows, highs = [], [], []
     for column in values.T:
-        means.append(float(column.mean()) if len(column) else float("nan"))
-        if len(column) >= 2 and not np.all(column == column[0]):
-            ci = stats.bootstrap((column,), np.mean, n_resamples=2000, method="percentile", random_state=0)
-            lows.append(float(ci.confidence_interval.low))
-            highs.append(float(ci.confidence_interval.high))
-        else:
-            lows.append(means[-1])
-            highs.append(means[-1])
+        entry = mean_interval(column, DEFAULT_REPS, 0) if len(column) else {"mean": math.nan, "ci": [math.nan] * 2}
+        means.append(entry["mean"])
+        lows.append(entry["ci"][0])
+        highs.append(entry["ci"][1])
     result.update(mean=means, low=lows, high=highs, plateau=None, plateaued=None, rise_last_third=None)
     if len(table) < MIN_SEEDS or not points:
         return result
@@ -137,23 +133,24 @@ def analyse_plateaus(curves: pd.DataFrame) -> dict[str, dict[str, Any]]:
     }
 
 
-def _pct(x: float) -> str:
-    return f"{100 * x:.1f}"
-
-
 def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
     """The plateau table: per task and method, success per point (mean [95% CI]; one seed: no CI) and the verdict.
 
     :param analysis: :func:`analyse_plateaus`'s result
     """
-    lines = [
-        "| task | method | seeds | success % at each offline update count (mean [95% CI]) | plateau | "
-        "last third: rise (points) | plateaued |",
-        "|---|---|---|---|---|---|---|",
+    header = [
+        "task",
+        "method",
+        "seeds",
+        "success % at each offline update count (mean [95% CI])",
+        "plateau",
+        "last third: rise (points)",
+        "plateaued",
     ]
+    rows = []
     for entry in analysis.values():
         curve = "; ".join(
-            f"{p // 1000}k: {_pct(m)}" + (f" [{_pct(lo)}, {_pct(hi)}]" if entry["seeds"] >= 2 else "")
+            f"{p // 1000}k: {pct(m)}" + (f" [{pct(lo)}, {pct(hi)}]" if entry["seeds"] >= 2 else "")
             for p, m, lo, hi in zip(entry["points"], entry["mean"], entry["low"], entry["high"])
         )
         if entry["plateau"] is None and entry["seeds"] < MIN_SEEDS:
@@ -163,10 +160,8 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
             mean, low, high = entry["rise_last_third"]
             rise = f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
             verdict = "yes" if entry["plateaued"] else "no"
-        lines.append(
-            f"| {entry['env_id']} | {entry['algo']} | {entry['seeds']} | {curve} | {plateau} | {rise} | {verdict} |"
-        )
-    return "\n".join(lines) + "\n"
+        rows.append([entry["env_id"], entry["algo"], str(entry["seeds"]), curve, plateau, rise, verdict])
+    return markdown(header, rows)
 
 
 def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]], path: Path) -> None:
@@ -176,13 +171,10 @@ def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]
     :param analysis: :func:`analyse_plateaus`'s result
     :param path: the PNG to write
     """
-    import matplotlib
-
     from sb3_cfp.common.figures import save_figure
+    from sb3_cfp.experiments.report.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tasks = sorted(curves["env_id"].unique())
     fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.5, 6.0 * len(tasks)), 4.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):

@@ -1,0 +1,225 @@
+"""The report's tables: the paper-style per-task table, every phase per task, returns, and the aggregates.
+
+Each table is built as rows of formatted cells; LaTeX comes from :meth:`pandas.DataFrame.to_latex` (booktabs), markdown
+from :func:`markdown`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from sb3_cfp import registry
+from sb3_cfp.experiments.report.analysis import cfp_pairs
+from sb3_cfp.experiments.report.records import method_header
+
+
+def pct(value: float) -> str:
+    """A success rate in percent, one decimal.
+
+    :param value: the rate in [0, 1]
+    """
+    return f"{100 * value:.1f}"
+
+
+OFFLINE_ONLY_STEPS = 1
+"""A method whose runs end at this many online steps or fewer had no online phase worth the name (a control grid
+that spends its updates offline: a run needs one online step); its fine-tuning columns are left empty."""
+
+
+def has_online_phase(report: dict[str, Any], task: str, method: str) -> bool:
+    """Whether ``method``'s runs on ``task`` went past :data:`OFFLINE_ONLY_STEPS` online steps.
+
+    :param report: the result of :func:`analyse`
+    :param task: the task
+    :param method: the method
+    """
+    steps = report["curves"].get(task, {}).get(method, {}).get("steps", [])
+    return bool(steps) and steps[-1] > OFFLINE_ONLY_STEPS
+
+
+def _cell(entry: dict[str, Any], latex: bool = False, online: bool = True) -> str:
+    off, on = entry["offline"], entry["online"]
+    if latex:
+        fmt = lambda s: f"{pct(s['mean'])}\\,{{\\scriptsize[{pct(s['ci'][0])}, {pct(s['ci'][1])}]}}"  # noqa: E731
+        return f"{fmt(off)} $\\rightarrow$ {fmt(on)}" if online else f"{fmt(off)} (offline only)"
+    fmt = lambda s: f"{pct(s['mean'])} [{pct(s['ci'][0])}, {pct(s['ci'][1])}]"  # noqa: E731
+    return f"{fmt(off)} → {fmt(on)}" if online else f"{fmt(off)} (offline only)"
+
+
+def significance(cfp: dict[str, Any], o2o: dict[str, Any]) -> str:
+    """'better' / 'worse' when the 95% CIs of the final success of CFP and O2O do not overlap, else ''.
+
+    :param cfp: the CFP entry of a task
+    :param o2o: the O2O entry of the same task
+    """
+    if cfp["online"]["ci"][0] > o2o["online"]["ci"][1]:
+        return "better"
+    if cfp["online"]["ci"][1] < o2o["online"]["ci"][0]:
+        return "worse"
+    return ""
+
+
+def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
+    """The paper-style table: one row per task, one column per method, ``offline → online`` success (%).
+
+    A CFP cell is marked ▲ (LaTeX: bold) when its final-success CI lies above its O2O sibling's and ▼ (italic)
+    when below.
+
+    :param report: the result of :func:`analyse`
+    :param latex: LaTeX instead of markdown
+    """
+    methods = report["methods"]
+    pairs = dict(cfp_pairs(methods))
+    header = ["Task", *[method_header(m) for m in methods]]
+    rows = []
+    for task in report["tasks"]:
+        cells = [task]
+        for method in methods:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                cells.append("--")
+                continue
+            online = has_online_phase(report, task, method)
+            text = _cell(entry, latex, online)
+            mark = ""
+            if online and method in pairs and pairs[method] in report["per_task"][task]:
+                mark = significance(entry, report["per_task"][task][pairs[method]])
+            if latex:
+                text = f"\\textbf{{{text}}}" if mark == "better" else f"\\textit{{{text}}}" if mark == "worse" else text
+            else:
+                text += " ▲" if mark == "better" else " ▼" if mark == "worse" else ""
+            cells.append(text)
+        rows.append(cells)
+    if latex:
+        return latex_table(header, rows, "l" + "c" * len(methods))
+    return markdown(header, rows)
+
+
+def phase_table(report: dict[str, Any]) -> str:
+    """Per task and method: success (%) after the offline phase, after the warm-up (CFP), after fine-tuning, the
+    paired gain of fine-tuning, and the difference to the O2O sibling; means over seeds with 95% CIs (markdown).
+
+    A gain or difference is marked ``*`` when its CI excludes zero. A method without an online phase
+    (:func:`has_online_phase`) gets ``–`` in the three fine-tuning columns.
+
+    :param report: the result of :func:`analyse`
+    """
+
+    def fmt(entry: dict[str, Any], signed: bool = False) -> str:
+        mean, (low, high) = entry["mean"], entry["ci"]
+        text = (
+            f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+            if signed
+            else (f"{pct(mean)} [{pct(low)}, {pct(high)}]")
+        )
+        return text + (" *" if signed and (low > 0 or high < 0) else "")
+
+    header = [
+        "Task",
+        "Method",
+        "seeds",
+        "after offline",
+        "after warm-up",
+        "after fine-tuning",
+        "gain (fine-tuning − offline)",
+        "final − O2O sibling",
+    ]
+    rows = []
+    for task in report["tasks"]:
+        for method in report["methods"]:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                continue
+            cfp = registry.entry(method.partition(" ")[0]).paradigm == "cfp"
+            difference = report.get("differences", {}).get(task, {}).get(method)
+            online = has_online_phase(report, task, method)
+            rows.append(
+                [
+                    task,
+                    method_header(method),
+                    str(len(entry["seeds"])),
+                    fmt(entry["offline"]),
+                    fmt(entry["start"]) if cfp else "–",
+                    fmt(entry["online"]) if online else "– (no online phase)",
+                    fmt(entry["gain"], signed=True) if online else "–",
+                    fmt(difference["online"], signed=True) if difference and online else "–",
+                ]
+            )
+    return markdown(header, rows)
+
+
+def return_table(report: dict[str, Any]) -> str:
+    """Mean episode return ``offline → online`` per task and method, with 95% CIs (markdown).
+
+    :param report: the result of :func:`analyse`
+    """
+    methods = report["methods"]
+    rows = []
+    for task in report["tasks"]:
+        cells = [task]
+        for method in methods:
+            entry = report["per_task"][task].get(method)
+            if entry is None:
+                cells.append("--")
+                continue
+            fmt = lambda s: f"{s['mean']:.1f} [{s['ci'][0]:.1f}, {s['ci'][1]:.1f}]"  # noqa: E731
+            cells.append(f"{fmt(entry['offline_return'])} → {fmt(entry['online_return'])}")
+        rows.append(cells)
+    return markdown(["Task", *[method_header(m) for m in methods]], rows)
+
+
+def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
+    """IQM and mean (%) with 95% CIs per method, after the offline phase and after online fine-tuning.
+
+    :param report: the result of :func:`analyse`
+    :param latex: LaTeX instead of markdown
+    """
+    header = ["Method", "IQM offline", "IQM online", "Mean offline", "Mean online"]
+    rows = []
+    for method, entry in report["aggregates"].items():
+        cells = [method_header(method)]
+        for metric in ("iqm", "mean"):
+            for field in ("offline", "online"):
+                value = entry[field][metric]
+                cells.append(f"{pct(value['point'])} [{pct(value['ci'][0])}, {pct(value['ci'][1])}]")
+        rows.append(cells)  # IQM offline, IQM online, mean offline, mean online: the header order
+    if latex:
+        return latex_table(header, rows, "lcccc")
+    return markdown(header, rows)
+
+
+def latex_escape(text: str) -> str:
+    """``text`` with the LaTeX specials of task and method names escaped (``_``, ``&``, ``%``).
+
+    :param text: a name
+    """
+    return text.replace("_", "\\_").replace("&", "\\&").replace("%", "\\%")
+
+
+def latex_table(header: Sequence[str], rows: Sequence[Sequence[str]], column_format: str) -> str:
+    """A booktabs tabular (:meth:`pandas.DataFrame.to_latex`) of cells already in LaTeX, but for the header and the
+    first column: names, escaped here (:func:`latex_escape`).
+
+    :param header: the column names
+    :param rows: the rows, each a name and LaTeX cells
+    :param column_format: the tabular's column specification (``lcc``)
+    """
+    import pandas as pd
+
+    frame = pd.DataFrame([[latex_escape(r[0]), *r[1:]] for r in rows], columns=[latex_escape(h) for h in header])
+    return frame.to_latex(index=False, escape=False, column_format=column_format)
+
+
+def markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown pipe table, one line per row.
+
+    Not :meth:`pandas.DataFrame.to_markdown`: its writer (tabulate) pads every column to its widest cell and its rule
+    line with it, where these tables keep each row as short as its cells.
+
+    :param header: the column names
+    :param rows: the rows of cells
+    """
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
