@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -68,3 +69,15 @@ def test_methods_are_analysed_apart(algo: str) -> None:
     expected = 0.1 if algo == "fql" else 0.3
     assert analysis[f"task/{algo}"]["mean"] == pytest.approx([expected] * 6)
     assert analysis[f"task/{algo}"]["plateau"] == 5000
+
+
+def test_the_plateau_intervals_are_the_reports() -> None:
+    def report_interval(x: np.ndarray) -> list[float]:  # the report's: 2000 resampled means, numpy's percentile
+        means = x[np.random.RandomState(0).randint(0, len(x), size=(2000, len(x)))].mean(axis=1)
+        return [float(x.mean()), *np.percentile(means, [2.5, 97.5]).tolist()]
+
+    # five seeds where scipy's own quantile of these resamples differs from numpy's percentile in the last digits
+    middle, last = np.array([0.56, 0.08, 0.02, 0.88, 0.76]), np.array([0.6, 0.1, 0.1, 0.84, 0.8])
+    result = plateau_of(curves({s: [0.0, m, v] for s, (m, v) in enumerate(zip(middle, last))}, POINTS[:3]))
+    assert [result["mean"][1], result["low"][1], result["high"][1]] == report_interval(middle)
+    assert result["rise_last_third"] == report_interval(last - middle)  # the last point against the one at 2/3

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from sb3_cfp.experiments.report.stats import DEFAULT_REPS, mean_interval, paired_interval
-from sb3_cfp.experiments.report.tables import markdown, pct
+from sb3_cfp.experiments.report.tables import estimate, markdown, pct, signed_pct
 
 MIN_SEEDS = 3
 """Seeds the plateau rule needs (fewer: the table gives the curve without a verdict)."""
@@ -150,7 +150,7 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
     rows = []
     for entry in analysis.values():
         curve = "; ".join(
-            f"{p // 1000}k: {pct(m)}" + (f" [{pct(lo)}, {pct(hi)}]" if entry["seeds"] >= 2 else "")
+            f"{p // 1000}k: " + (estimate(m, (lo, hi)) if entry["seeds"] >= 2 else pct(m))
             for p, m, lo, hi in zip(entry["points"], entry["mean"], entry["low"], entry["high"])
         )
         if entry["plateau"] is None and entry["seeds"] < MIN_SEEDS:
@@ -158,7 +158,7 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
         else:
             plateau = "none" if entry["plateau"] is None else f"{entry['plateau'] // 1000}k"
             mean, low, high = entry["rise_last_third"]
-            rise = f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+            rise = estimate(mean, (low, high), signed_pct)
             verdict = "yes" if entry["plateaued"] else "no"
         rows.append([entry["env_id"], entry["algo"], str(entry["seeds"]), curve, plateau, rise, verdict])
     return markdown(header, rows)

@@ -20,7 +20,7 @@ from sb3_cfp.experiments.report.stats import (
     paired_interval,
     too_few_seeds_note,
 )
-from sb3_cfp.experiments.report.tables import markdown, pct
+from sb3_cfp.experiments.report.tables import estimate, markdown, one_decimal, pct
 
 COMPARE_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", "online_return", "online@<steps>")
 """Per-run numbers :func:`compare_results` can set against each other; ``online@<steps>`` is the success on the
@@ -134,8 +134,8 @@ def compare_table(comparison: dict[str, Any]) -> str:
     """
     a, b = comparison["a"], comparison["b"]
     percent = all(f in ("offline", "start", "online") or f.startswith("online@") for f in (a["field"], b["field"]))
-    fmt = pct if percent else (lambda v: f"{v:.1f}")
-    cell = lambda e: f"{fmt(e['mean'])} [{fmt(e['ci'][0])}, {fmt(e['ci'][1])}]"  # noqa: E731
+    fmt = pct if percent else one_decimal
+    cell = lambda e: estimate(e["mean"], e["ci"], fmt)  # noqa: E731
     header = [
         "method",
         "task",

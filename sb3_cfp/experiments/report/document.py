@@ -108,16 +108,8 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
             lines += [
                 "### Probability of improvement (final success)",
                 "",
-                "| Comparison | P(X > Y) [95% CI] |",
-                "|---|---|",
+                markdown(["Comparison", "P(X > Y) [95% CI]"], _improvement_rows(report["probability_of_improvement"])),
             ]
-            for name, value in report["probability_of_improvement"].items():
-                x, _, y = name.partition(" > ")
-                lines.append(
-                    f"| {method_header(x)} > {method_header(y)} | {value['point']:.2f} "
-                    f"[{value['ci'][0]:.2f}, {value['ci'][1]:.2f}] |"
-                )
-            lines.append("")
     lines += [
         "## Compute",
         "",
@@ -164,3 +156,17 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         lines += [f"- `{run}`: {reason}" for run, reason in sorted(report["missing_runs"].items())]
         lines.append("")
     return "\n".join(lines)
+
+
+def _improvement_rows(improvement: dict[str, Any]) -> list[list[str]]:
+    """``[X > Y, P [CI]]`` per comparison of :func:`~.analysis.analyse`'s ``probability_of_improvement``."""
+    rows = []
+    for name, value in improvement.items():
+        x, _, y = name.partition(" > ")
+        rows.append(
+            [
+                f"{method_header(x)} > {method_header(y)}",
+                f"{value['point']:.2f} [{value['ci'][0]:.2f}, {value['ci'][1]:.2f}]",
+            ]
+        )
+    return rows

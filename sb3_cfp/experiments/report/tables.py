@@ -6,7 +6,7 @@ from :func:`markdown`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from sb3_cfp import registry
@@ -20,6 +20,32 @@ def pct(value: float) -> str:
     :param value: the rate in [0, 1]
     """
     return f"{100 * value:.1f}"
+
+
+def signed_pct(value: float) -> str:
+    """A difference of success rates in percentage points, signed, one decimal.
+
+    :param value: the difference in [-1, 1]
+    """
+    return f"{100 * value:+.1f}"
+
+
+def one_decimal(value: float) -> str:
+    """A number (a return) with one decimal.
+
+    :param value: the number
+    """
+    return f"{value:.1f}"
+
+
+def estimate(value: float, ci: Sequence[float], fmt: Callable[[float], str] = pct) -> str:
+    """``value [low, high]``, each number written by ``fmt``.
+
+    :param value: the point estimate
+    :param ci: its interval ``[low, high]``
+    :param fmt: how a number is written
+    """
+    return f"{fmt(value)} [{fmt(ci[0])}, {fmt(ci[1])}]"
 
 
 OFFLINE_ONLY_STEPS = 1
@@ -43,8 +69,8 @@ def _cell(entry: dict[str, Any], latex: bool = False, online: bool = True) -> st
     if latex:
         fmt = lambda s: f"{pct(s['mean'])}\\,{{\\scriptsize[{pct(s['ci'][0])}, {pct(s['ci'][1])}]}}"  # noqa: E731
         return f"{fmt(off)} $\\rightarrow$ {fmt(on)}" if online else f"{fmt(off)} (offline only)"
-    fmt = lambda s: f"{pct(s['mean'])} [{pct(s['ci'][0])}, {pct(s['ci'][1])}]"  # noqa: E731
-    return f"{fmt(off)} → {fmt(on)}" if online else f"{fmt(off)} (offline only)"
+    text = estimate(off["mean"], off["ci"])
+    return f"{text} → {estimate(on['mean'], on['ci'])}" if online else f"{text} (offline only)"
 
 
 def significance(cfp: dict[str, Any], o2o: dict[str, Any]) -> str:
@@ -107,12 +133,8 @@ def phase_table(report: dict[str, Any]) -> str:
     """
 
     def fmt(entry: dict[str, Any], signed: bool = False) -> str:
-        mean, (low, high) = entry["mean"], entry["ci"]
-        text = (
-            f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
-            if signed
-            else (f"{pct(mean)} [{pct(low)}, {pct(high)}]")
-        )
+        low, high = entry["ci"]
+        text = estimate(entry["mean"], entry["ci"], signed_pct if signed else pct)
         return text + (" *" if signed and (low > 0 or high < 0) else "")
 
     header = [
@@ -163,8 +185,10 @@ def return_table(report: dict[str, Any]) -> str:
             if entry is None:
                 cells.append("--")
                 continue
-            fmt = lambda s: f"{s['mean']:.1f} [{s['ci'][0]:.1f}, {s['ci'][1]:.1f}]"  # noqa: E731
-            cells.append(f"{fmt(entry['offline_return'])} → {fmt(entry['online_return'])}")
+            off, on = entry["offline_return"], entry["online_return"]
+            cells.append(
+                f"{estimate(off['mean'], off['ci'], one_decimal)} → {estimate(on['mean'], on['ci'], one_decimal)}"
+            )
         rows.append(cells)
     return markdown(["Task", *[method_header(m) for m in methods]], rows)
 
@@ -182,7 +206,7 @@ def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
         for metric in ("iqm", "mean"):
             for field in ("offline", "online"):
                 value = entry[field][metric]
-                cells.append(f"{pct(value['point'])} [{pct(value['ci'][0])}, {pct(value['ci'][1])}]")
+                cells.append(estimate(value["point"], value["ci"]))
         rows.append(cells)  # IQM offline, IQM online, mean offline, mean online: the header order
     if latex:
         return latex_table(header, rows, "lcccc")
