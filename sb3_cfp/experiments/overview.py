@@ -26,6 +26,7 @@ import yaml
 
 from sb3_cfp import registry
 from sb3_cfp.experiments.report import display_name
+from sb3_cfp.experiments.report.tables import estimate, markdown, pct, signed_pct
 
 COLUMNS = ("after offline", "after warm-up", "fine-tuned", "control", "fine-tuned − control", "CFP − O2O")
 """The table's value columns (success in %, mean over seeds [95% bootstrap CI])."""
@@ -80,6 +81,13 @@ def _cell(stat: dict[str, Any] | None) -> dict[str, float] | None:
     return {"mean": 100 * stat["mean"], "low": 100 * stat["ci"][0], "high": 100 * stat["ci"][1]}
 
 
+def _format(cell: dict[str, float] | None, signed: bool) -> str:
+    if cell is None:
+        return "–"
+    text = estimate(cell["mean"] / 100, (cell["low"] / 100, cell["high"] / 100), signed_pct if signed else pct)
+    return text + ("*" if signed and (cell["low"] > 0 or cell["high"] < 0) else "")
+
+
 def study_rows(study: Study) -> list[dict[str, Any]]:
     """One row per (task, method) of ``study``: each column of :data:`COLUMNS` as ``{mean, low, high}`` in % (or
     None where it does not apply or was not run).
@@ -117,28 +125,17 @@ def overview_table(studies: list[Study]) -> pd.DataFrame:
     return pd.DataFrame([row for study in studies for row in study_rows(study)])
 
 
-def _format(cell: dict[str, float] | None, signed: bool) -> str:
-    if cell is None:
-        return "–"
-    sign = "+" if signed else ""
-    star = "*" if signed and (cell["low"] > 0 or cell["high"] < 0) else ""
-    return f"{cell['mean']:{sign}.1f} [{cell['low']:{sign}.1f}, {cell['high']:{sign}.1f}]{star}"
-
-
 def overview_markdown(table: pd.DataFrame) -> str:
     """The table as Markdown: success in % as mean [95% CI]; differences signed, ``*`` where the CI excludes 0.
 
     :param table: :func:`overview_table`'s frame
     """
-    shown = pd.DataFrame(
-        {
-            "study": table["study"],
-            "method": [display_name(m) for m in table["method"]],
-            "seeds": table["seeds"],
-            **{c: [_format(v, signed="−" in c) for v in table[c]] for c in COLUMNS},
-        }
-    )
-    return shown.to_markdown(index=False, disable_numparse=True) + "\n"
+    rows = [
+        [row["study"], display_name(row["method"]), str(row["seeds"])]
+        + [_format(row[c], signed="−" in c) for c in COLUMNS]
+        for row in table.to_dict(orient="records")
+    ]
+    return markdown(["study", "method", "seeds", *COLUMNS], rows)
 
 
 def plot_overview(table: pd.DataFrame, title: str, path: Path) -> Path:
