@@ -74,6 +74,7 @@ def test_runs_record_their_data_and_the_report_refuses_mixed_data(ogbench_data_d
     expected = [{"path": str(train), "bytes": train.stat().st_size, "sha256": _sha256(train)}]
     for folder in run_folders(results):
         assert read_json(folder / "evaluations.json")["data"] == expected
+        assert "demos" not in read_json(folder / "evaluations.json")  # play data say nothing of themselves
     pretrained = [read_json(p) for p in results.glob("pretrained/*/pretrain.json")]
     assert len(pretrained) == 2 and all(p["data"] == expected for p in pretrained)
     write_report(results, tmp_path / "report", reps=50)  # one version of the data: fine
@@ -123,3 +124,22 @@ def test_committed_records_without_data_still_report_byte_identically(tmp_path: 
     write_report(COMMITTED / "cube" / "records" / "cpu_study_cube", tmp_path / "cube")
     for name in ("report.md", "per_task.tex", "aggregates.tex"):
         assert (tmp_path / "cube" / name).read_bytes() == (COMMITTED / "cube" / name).read_bytes(), name
+
+
+def test_runs_record_what_their_data_said_they_were(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    data = tmp_path / "demos"
+    shutil.copytree(ogbench_data_dir, data)
+    meta = {"train_episodes": 2, "kind": "task-directed demonstrations (synthetic)"}
+    (data / "demos.json").write_text(json.dumps(meta))
+    spec = tiny_grid(data, seeds=[0])
+    spec["algorithms"] = ["fql"]
+    del spec["algorithm_overrides"]
+    results = tmp_path / "res"
+    assert run_grid(load_grid(spec), results, backend="serial", printer=None).done == 1
+    (folder,) = run_folders(results)
+    assert read_json(folder / "evaluations.json")["demos"] == meta
+    shutil.rmtree(data)  # the report reads the record, not the data folder
+    write_report(results, tmp_path / "report", reps=50)
+    assert json.loads((tmp_path / "report" / "report.json").read_text())["data_labels"] == {
+        TASK: "2 task-directed demos (synthetic)"
+    }

@@ -248,17 +248,19 @@ def test_data_label_names_what_the_data_were() -> None:
     assert data_label([], None, None) == "data: the loader's default files for the id"
 
 
-def test_run_titles_read_demos_json_and_fall_back_to_the_config(tmp_path: Path) -> None:
+def test_run_titles_come_from_the_records_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     fake_results(tmp_path / "res", [0], np.random.default_rng(0))
-    demos = tmp_path / "demos"
-    demos.mkdir()
-    (demos / "demos.json").write_text(json.dumps({"train_episodes": 7}))
     records = sorted((tmp_path / "res").rglob("evaluations.json"))
     record = json.loads(records[0].read_text())
-    record["data"] = [{"path": str(demos / "cube-double-play-v0.npz"), "bytes": 1, "sha256": "0" * 64}]
+    record["data"] = [{"path": "data/demos/cube-double-play-v0.npz", "bytes": 1, "sha256": "0" * 64}]
+    record["demos"] = {"train_episodes": 7}
     records[0].write_text(json.dumps(record))
     config = {"config": {"kwargs": {"dataset_kwargs": {"dataset_dir": "data/play"}}}}
     (records[1].parent / "config.json").write_text(json.dumps(config))
+    # a demos.json on this machine where the second run's data were does not change its title
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "data" / "play").mkdir(parents=True)
+    (tmp_path / "data" / "play" / "demos.json").write_text(json.dumps({"train_episodes": 9}))
     assert read_run(records[0]).data_label == "7 task-directed demos (synthetic)"
     assert read_run(records[1]).data_label == "data: data/play"
 

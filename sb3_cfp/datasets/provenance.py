@@ -43,6 +43,23 @@ def data_files(dataset: OfflineDataset) -> list[Path]:
     return files
 
 
+def demos_metadata(paths: Iterable[str | os.PathLike[str]]) -> dict[str, Any] | None:
+    """The :data:`DEMOS_FILE` beside the first of ``paths`` that has one, parsed (None: the data are not synthetic
+    demonstrations, or say nothing about it).
+
+    A run records it, so that a report can say what its data were from the record alone.
+
+    :param paths: the data files
+    """
+    import json
+
+    for path in paths:
+        found = Path(path).parent / DEMOS_FILE
+        if found.is_file():
+            return json.loads(found.read_text())
+    return None
+
+
 def file_records(paths: Iterable[str | os.PathLike[str]]) -> list[dict[str, Any]]:
     """``{"path", "bytes", "sha256"}`` of each file, in the order given.
 

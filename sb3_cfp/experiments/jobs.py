@@ -99,6 +99,16 @@ def data_records(job: dict[str, Any]) -> list[dict[str, Any]]:
     return file_records(job["data_files"])
 
 
+def demos_record(job: dict[str, Any]) -> dict[str, Any] | None:
+    """What the generator of the job's data said they were (their ``demos.json``), or None.
+
+    :param job: a planned job
+    """
+    from sb3_cfp.datasets.provenance import demos_metadata
+
+    return demos_metadata(job["data_files"])
+
+
 def check_same_data(earlier: list[dict[str, Any]] | None, now: list[dict[str, Any]], where: str) -> None:
     """Refuse to continue a job on other data than it started with (an earlier attempt, or its pretrained model).
 
@@ -598,6 +608,9 @@ class _Run:
             self.model = build_model(config, env)
             _attach_csv_logger(self.model, self.folder, status.attempt)
         self.records["data"] = data
+        demos = demos_record(self.job)
+        if demos is not None:
+            self.records["demos"] = demos
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
             curve = offline_curve_for(config, self.folder)
             run_phase_in_slices(

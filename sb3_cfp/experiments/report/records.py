@@ -97,8 +97,8 @@ def data_label(files: Sequence[str], dataset_dir: str | None, demos: dict[str, A
 
     :param files: the data files the run recorded (empty: not recorded)
     :param dataset_dir: the ``dataset_kwargs["dataset_dir"]`` of its config (None: the loader's default)
-    :param demos: the ``demos.json`` beside its data files (None: none found), which marks task-directed
-        demonstrations (:data:`~sb3_cfp.datasets.provenance.DEMOS_FILE`)
+    :param demos: the ``demos.json`` of its data as the run recorded it (None: not recorded), which marks
+        task-directed demonstrations (:data:`~sb3_cfp.datasets.provenance.DEMOS_FILE`)
     """
     if demos is not None:
         return f"{demos['train_episodes']} task-directed demos (synthetic)"
@@ -111,19 +111,14 @@ def data_label(files: Sequence[str], dataset_dir: str | None, demos: dict[str, A
 
 
 def _run_data_label(record: dict[str, Any], config_path: Path) -> str:
-    """:func:`data_label` of a run record, with its config and any ``demos.json`` found beside its data."""
-    from sb3_cfp.datasets.provenance import DEMOS_FILE
-
+    """:func:`data_label` of a run record, from the record and its config alone (never from files on this machine,
+    so that a report rebuilt elsewhere from the same records is the same)."""
     files = [str(f["path"]) for f in record.get("data") or []]
     dataset_dir = None
     if config_path.is_file():
         kwargs = json.loads(config_path.read_text()).get("config", {}).get("kwargs", {})
         dataset_dir = (kwargs.get("dataset_kwargs") or {}).get("dataset_dir")
-    candidates = [Path(f).parent / DEMOS_FILE for f in files]
-    if dataset_dir is not None:
-        candidates.append(Path(dataset_dir) / DEMOS_FILE)
-    found = next((c for c in candidates if c.is_file()), None)
-    return data_label(files, dataset_dir, None if found is None else json.loads(found.read_text()))
+    return data_label(files, dataset_dir, record.get("demos"))
 
 
 def read_run(path: str | Path) -> RunRecord:
