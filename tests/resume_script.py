@@ -13,7 +13,8 @@ import torch
 from helpers import PointEnv, make_dataset
 
 import sb3_cfp
-from sb3_cfp.common.callbacks import Checkpoint, PhaseCallback, latest_checkpoint
+from sb3_cfp.common.callbacks import Checkpoint, PhaseCallback
+from sb3_cfp.common.checkpoint_folder import latest_checkpoint
 
 OFFLINE, WARMUP, ONLINE = 60, 40, 12
 

@@ -19,7 +19,8 @@ from helpers import PointEnv, make_dataset, make_model
 
 import sb3_cfp
 from sb3_cfp import ALGORITHMS
-from sb3_cfp.common.callbacks import Checkpoint, latest_checkpoint, list_checkpoints
+from sb3_cfp.common.callbacks import Checkpoint
+from sb3_cfp.common.checkpoint_folder import latest_checkpoint, list_checkpoints
 from sb3_cfp.common.checkpoints import CheckpointError
 
 TESTS = Path(__file__).resolve().parent
@@ -170,7 +171,7 @@ def _kill_when(process: subprocess.Popen, directory: Path, phase: str, at_least:
     deadline = time.time() + timeout
     while time.time() < deadline:
         newest = latest_checkpoint(directory)
-        if newest is not None and f"_{phase}_" in newest.name and int(newest.stem.split("_")[-1]) >= at_least:
+        if newest is not None and f"-{phase}-" in newest.name and int(newest.name.split("-")[-1]) >= at_least:
             process.send_signal(signal.SIGKILL)
             process.wait()
             return newest.name
@@ -221,9 +222,9 @@ def test_checkpoint_callback_names_keeps_last_and_resumes_online(tmp_path: Path)
     callback = Checkpoint(tmp_path, every=4, online_every=5, keep_last=2, save_replay_buffer=True)
     model.learn(10, callback=callback)
     names = [p.name for p in list_checkpoints(tmp_path)]
-    assert names == ["checkpoint_online_0000000005.zip", "checkpoint_online_0000000010.zip"]
-    assert (tmp_path / "checkpoint_online_0000000010_replay_buffer.pkl").is_file()
-    assert not (tmp_path / "checkpoint_online_0000000000_replay_buffer.pkl").exists()  # pruned with its model
+    assert names == ["2-online-000000000005", "2-online-000000000010"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == names  # older ones pruned, buffers with them
+    assert (tmp_path / names[-1] / "online_buffer.npz").is_file()
     assert model.last_checkpoint == str(tmp_path / names[-1])
     resumed = sb3_cfp.load_checkpoint(tmp_path, env=PointEnv(), dataset=make_dataset(4))
     assert resumed.num_timesteps == 10 and resumed._n_updates == model._n_updates
@@ -242,11 +243,11 @@ def test_phase_checkpoints_every_n_updates(tmp_path: Path) -> None:
     model.reset_critic_and_warmup(callback=callback)
     names = [p.name for p in list_checkpoints(tmp_path)]
     assert names == [
-        "checkpoint_offline_0000000004.zip",
-        "checkpoint_offline_0000000008.zip",
-        "checkpoint_offline_0000000009.zip",  # the end of the phase
-        "checkpoint_warmup_0000000004.zip",
-        "checkpoint_warmup_0000000005.zip",
+        "0-offline-000000000004",
+        "0-offline-000000000008",
+        "0-offline-000000000009",  # the end of the phase
+        "1-warmup-000000000004",
+        "1-warmup-000000000005",
     ]
-    mid = sb3_cfp.load(tmp_path / names[1], env=PointEnv(), dataset=make_dataset(4))
+    mid = sb3_cfp.load(tmp_path / names[1] / "model.zip", env=PointEnv(), dataset=make_dataset(4))
     assert mid.phase == "offline" and mid.offline_updates == 8

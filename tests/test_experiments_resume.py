@@ -105,7 +105,7 @@ class SimulatedCrashError(RuntimeError):
 
 def crash_after_checkpoint(monkeypatch, phase: str) -> None:
     """Make the first checkpoint of ``phase`` (by folder name) raise right after it is saved."""
-    from sb3_cfp.experiments import checkpoints
+    from sb3_cfp.common import checkpoint_folder as checkpoints
 
     real = checkpoints.save_checkpoint
     fired: list[Path] = []

@@ -42,11 +42,11 @@ def test_nan_in_a_batch_stops_training_and_keeps_the_last_checkpoint(tmp_path: P
     with pytest.raises(DivergenceError) as info:
         model.learn(5, callback=Checkpoint(tmp_path, every=3))
     message = str(info.value)
-    good = tmp_path / "checkpoint_offline_0000000006.zip"
+    good = tmp_path / "0-offline-000000000006"
     assert "offline update 8" in message and "not applied" and str(good) in message
     assert ("critic_loss" if field == "rewards" else "bc") in message
     assert model.offline_updates == 7 and all(th.isfinite(p).all() for p in model.policy.parameters())
-    restored = sb3_cfp.load(good, env=PointEnv(), dataset=make_dataset(4))  # intact and loadable
+    restored = sb3_cfp.load(good / "model.zip", env=PointEnv(), dataset=make_dataset(4))  # intact and loadable
     assert restored.offline_updates == 6
 
 

@@ -114,28 +114,25 @@ def test_zoo_phases_checkpoint_and_resume(tmp_path: Path) -> None:
     model = make()
     phases = ZooPhases(save_freq=3, save_path=str(tmp_path))
     model.learn(4, callback=[phases])
-    names = [os.path.basename(p) for p in phases.saved]
+    names = [str(Path(p).relative_to(tmp_path)) for p in phases.saved]
     assert names == [
-        "rl_model_offline_3_updates.zip",
-        "rl_model_offline_6_updates.zip",
-        "rl_model_offline_7_updates.zip",
-        "rl_model_warmup_3_updates.zip",
-        "rl_model_warmup_5_updates.zip",
+        "checkpoints/0-offline-000000000003/model.zip",
+        "checkpoints/0-offline-000000000006/model.zip",
+        "checkpoints/0-offline-000000000007/model.zip",  # the end of the phase
+        "checkpoints/1-warmup-000000000003/model.zip",
+        "checkpoints/1-warmup-000000000005/model.zip",
     ]
     assert model.offline_updates == 7 and model.warmup_updates == 5 and model._n_updates == 7 + 5 + 4
 
-    resumed = type(model).load(tmp_path / "rl_model_offline_3_updates.zip", env=PointEnv(), dataset=make_dataset(2))
+    first = tmp_path / names[0]
+    resumed = type(model).load(first, env=PointEnv(), dataset=make_dataset(2))
     assert resumed.phase == "offline" and resumed.offline_updates == 3 and not resumed.critic_reset_done
-    (tmp_path / "again").mkdir()
     again = ZooPhases(save_freq=3, save_path=str(tmp_path / "again"))
     resumed.learn(2, callback=[again])
-    assert [os.path.basename(p) for p in again.saved][:2] == [
-        "rl_model_offline_6_updates.zip",
-        "rl_model_offline_7_updates.zip",
-    ]
+    assert [str(Path(p).relative_to(tmp_path / "again")) for p in again.saved][:2] == names[1:3]
     assert resumed.offline_updates == 7 and resumed.warmup_updates == 5 and resumed._n_updates == 3 + 4 + 5 + 2
 
-    warm = type(model).load(tmp_path / "rl_model_warmup_3_updates.zip", env=PointEnv(), dataset=make_dataset(2))
+    warm = type(model).load(tmp_path / names[3], env=PointEnv(), dataset=make_dataset(2))
     assert warm.phase == "warmup" and warm.critic_reset_done
     warm.learn(1, callback=[ZooPhases()])
     assert warm.offline_updates == 7 and warm.warmup_updates == 5 and warm._n_updates == 7 + 5 + 1

@@ -3,7 +3,9 @@
 A ``*_CFP`` class differs from its O2O sibling only by its ``paradigm``, i.e. by which phases run and which losses
 are on in each (:func:`~sb3_cfp.common.phases.phase_losses`). ``learn()`` -- the only call RL Zoo makes -- first
 runs whatever phase has not run yet (through the callbacks of :mod:`sb3_cfp.common.callbacks`), then does online
-fine-tuning. Warm-up updates involve no env steps and do not count toward ``total_timesteps``.
+fine-tuning. Every way of running the offline phase or the warm-up ends in :meth:`FlowOffPolicyAlgorithm.run_phases`
+(:class:`~sb3_cfp.common.phases.PhaseDriver`). Warm-up updates involve no env steps and do not count toward
+``total_timesteps``.
 
 One update, from the buffer to the optimiser step (:meth:`FlowOffPolicyAlgorithm._update`):
 ``replay_buffer.sample`` -> the algorithm's ``_actor_loss`` and the shared TD loss
@@ -18,7 +20,6 @@ import inspect
 import io
 import os
 import pathlib
-import time
 import warnings
 from collections import defaultdict
 from collections.abc import Iterable
@@ -28,7 +29,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
@@ -53,7 +54,7 @@ from sb3_cfp.common.checkpoints import (
 )
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.networks import polyak_update_, td_loss
-from sb3_cfp.common.phases import Phase, PhaseState, first_phase, phase_losses
+from sb3_cfp.common.phases import Phase, PhaseDriver, PhaseState, first_phase, phase_losses
 from sb3_cfp.common.policies import FlowPolicy
 from sb3_cfp.common.precision import check_precision, warn_if_bf16_emulated
 from sb3_cfp.common.validation import (
@@ -165,6 +166,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     paradigm: ClassVar[str] = "o2o"
     default_horizon: ClassVar[int] = 1
     default_flow_steps: ClassVar[int] = 10
+    default_warmup_steps: ClassVar[int] = 10_000
 
     def __init__(
         self,
@@ -236,16 +238,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             check_positive_real("learning_rate", learning_rate)
         self.offline_data = DatasetRef.of(dataset, dataset_kwargs)
         self.offline_steps = check_count("offline_steps", offline_steps, 0)
-        if self.paradigm == "cfp":
-            self.warmup_steps = check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
-        elif warmup_steps not in (None, 0):
-            raise ValueError(
-                f"{type(self).__name__} is conventional O2O and has no warm-up phase; "
-                f"got warmup_steps={warmup_steps} (use the *_CFP variant)"
-            )
-        else:
-            self.warmup_steps = 0
-        self.warmup_q_loss = bool(warmup_q_loss)
+        self.warmup_steps = self.default_warmup_steps if self.paradigm == "cfp" else 0
+        self.set_warmup(warmup_steps, warmup_q_loss)
         self.horizon = check_count("horizon", self.default_horizon if horizon is None else horizon, 1)
         self.flow_steps = check_count("flow_steps", self.default_flow_steps if flow_steps is None else flow_steps, 1)
         self.q_agg = check_q_agg(q_agg)
@@ -403,6 +397,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         kwargs: dict[str, Any],
     ) -> SelfFlowAlgorithm:
         check_saved_file(path)
+        warmup = {name: kwargs.pop(name) for name in ("warmup_steps", "warmup_q_loss") if name in kwargs}
         with loading_errors(path):
             model = super().load(
                 path,
@@ -416,6 +411,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         state = getattr(model, "_rng_state", None)
         if restore_rng and state is not None:
             restore_rng_state(state, model.replay_buffer)
+        model.set_warmup(warmup.get("warmup_steps"), warmup.get("warmup_q_loss"))
         return model
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
@@ -467,8 +463,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             )
         model = cls._load_unchecked(path, env, device, None, False, True, False, kwargs)
         offline_updates = model.offline_updates
-        model.warmup_steps = check_count("warmup_steps", 10_000 if warmup_steps is None else warmup_steps, 0)
-        model.warmup_q_loss = True if warmup_q_loss is None else bool(warmup_q_loss)
+        model.warmup_steps, model.warmup_q_loss = cls.default_warmup_steps, True
+        model.set_warmup(warmup_steps, warmup_q_loss)
         model.policy.reset_critic()
         model._create_aliases()
         model.phase_state = PhaseState(Phase.WARMUP, offline_updates=offline_updates, critic_reset=True)
@@ -501,8 +497,49 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         """CFP: whether the warm-up's fresh critic has been created."""
         return self.phase_state.critic_reset
 
-    def _advance_phase(self) -> None:
-        self.phase_state.advance(self.paradigm, self.offline_steps, self.warmup_steps)
+    def set_warmup(self, steps: int | None = None, q_loss: bool | None = None) -> None:
+        """Set the CFP warm-up: the one place its length and its Q-loss switch are set (the constructor, ``load``,
+        :meth:`from_pretrained`, :meth:`reset_critic_and_warmup` and the phase callbacks all come here).
+
+        :param steps: warm-up updates in all (None: unchanged); must be 0 or None for O2O
+        :param q_loss: keep the actor's Q-loss during the warm-up (None: unchanged)
+        :raises ValueError: for a warm-up of a conventional O2O model, or a negative count
+        """
+        if steps is not None:
+            if self.paradigm != "cfp" and steps != 0:
+                raise ValueError(
+                    f"{type(self).__name__} is conventional O2O and has no warm-up phase; "
+                    f"got warmup_steps={steps} (use the *_CFP variant)"
+                )
+            self.warmup_steps = check_count("warmup_steps", steps, 0)
+        if q_loss is not None:
+            self.warmup_q_loss = bool(q_loss)
+
+    def run_phases(
+        self,
+        until: Phase | str = Phase.ONLINE,
+        steps: int | None = None,
+        callback: MaybeCallback = None,
+        progress_bar: bool | None = None,
+    ) -> None:
+        """Run the pending offline / warm-up phases before ``until`` (:meth:`PhaseDriver.run
+        <sb3_cfp.common.phases.PhaseDriver.run>`): the one driver behind :meth:`pretrain`,
+        :meth:`reset_critic_and_warmup`, the phase callbacks of ``learn()``, RL Zoo and the experiments runner.
+
+        :param until: the first phase not to run ('warmup': the offline phase only; 'online': every pending one)
+        :param steps: the most updates to run now (default: all that remain)
+        :param progress_bar: show a progress bar per phase (default: when ``verbose >= 1``)
+        :param callback: callbacks that observe these updates (e.g. a
+            :class:`~sb3_cfp.common.callbacks.Checkpoint`), besides those of a ``learn()`` in progress
+        """
+        outer = self._phase_callback
+        if callback is not None:
+            extra = self._init_callback(callback, progress_bar=False)
+            self._phase_callback = extra if outer is None else CallbackList([outer, extra])
+        try:
+            PhaseDriver(self).run(Phase(until), steps, progress_bar)
+        finally:
+            self._phase_callback = outer
 
     # ------------------------------------------------------------------ offline data
     def set_dataset(self, dataset: Any, **dataset_kwargs: Any) -> None:
@@ -566,9 +603,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         """
         if self.phase is not Phase.OFFLINE:
             raise RuntimeError(f"the offline phase is over (current phase: {self.phase})")
-        remaining = self.offline_steps - self.offline_updates
-        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
-        self._run_phase(steps, progress_bar, callback)
+        steps = None if steps is None else check_count("steps", steps, 1)
+        self.run_phases(Phase.WARMUP, steps, callback, progress_bar)
         return self
 
     def pretrain_bc(
@@ -612,18 +648,10 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             raise RuntimeError(f"{type(self).__name__} is conventional O2O: it keeps its offline critic")
         if self.phase is Phase.ONLINE:
             raise RuntimeError("the warm-up is over; the model is in the online phase")
-        if warmup_steps is not None:
-            self.warmup_steps = check_count("warmup_steps", warmup_steps, 0)
-        if q_loss is not None:
-            self.warmup_q_loss = bool(q_loss)
+        self.set_warmup(warmup_steps, q_loss)
+        steps = None if steps is None else check_count("steps", steps, 1)
         self.phase_state.skip_offline()
-        if not self.phase_state.critic_reset:
-            self.policy.reset_critic()
-            self._create_aliases()
-            self.phase_state.critic_reset = True
-        remaining = max(self.warmup_steps - self.warmup_updates, 0)
-        steps = remaining if steps is None else min(check_count("steps", steps, 1), remaining)
-        self._run_phase(steps, progress_bar, callback)
+        self.run_phases(Phase.ONLINE, steps, callback, progress_bar)
         return self
 
     def learn(
@@ -882,11 +910,8 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
     def _phase_progress_remaining(self) -> float:
         """``progress_remaining`` of the learning-rate schedule: 1 -> 0 within each phase (SB3's own online)."""
-        if self.phase is Phase.OFFLINE:
-            return 1.0 - self.offline_updates / max(self.offline_steps, 1)
-        if self.phase is Phase.WARMUP:
-            return 1.0 - self.warmup_updates / max(self.warmup_steps, 1)
-        return self._current_progress_remaining
+        progress = PhaseDriver(self).progress_remaining()
+        return self._current_progress_remaining if progress is None else progress
 
     def _apply_learning_rate(self) -> float:
         """Set every optimiser's learning rate from the schedule at the current progress; return it."""
@@ -927,53 +952,6 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
     def _record(self, prefix: str, infos: dict[str, list[th.Tensor]]) -> None:
         for key, values in infos.items():
             self.logger.record(f"{prefix}/{key}", th.stack(values).mean().item())
-
-    def _run_phase(self, steps: int, progress_bar: bool | None, callback: MaybeCallback = None) -> None:
-        """Run ``steps`` offline or warm-up updates in slices of ``phase_log_interval``, logging after each slice.
-
-        :param steps: updates to run now (0: only move to the next phase if this one is complete)
-        :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
-        :param callback: callbacks for a call outside ``learn()`` (initialised here)
-        """
-        outer_callback = self._phase_callback
-        if callback is not None:
-            self._phase_callback = self._init_callback(callback, progress_bar=False)
-        try:
-            self._run_phase_updates(steps, progress_bar)
-        finally:
-            self._phase_callback = outer_callback if callback is not None else self._phase_callback
-
-    def _run_phase_updates(self, steps: int, progress_bar: bool | None) -> None:
-        from sb3_cfp.common.callbacks import notify_phase_end
-        from sb3_cfp.common.progress import phase_banner, phase_bar
-
-        phase = self.phase
-        if steps > 0:
-            self.ensure_offline_data()
-            self._ensure_logger()
-            phase_banner(self, str(phase), steps)
-        bar = phase_bar(self, str(phase), steps, progress_bar)
-        start, done = time.time(), 0
-        while done < steps and not self._stop_requested:
-            counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
-            size = min(steps - done, self.phase_log_interval - counter % self.phase_log_interval)
-            infos = self._update(size, self.batch_size)
-            size = len(next(iter(infos.values()), []))
-            self._record(str(phase), infos)
-            done += size
-            if bar is not None:
-                bar.update(size)
-            counter = self.offline_updates if phase is Phase.OFFLINE else self.warmup_updates
-            self.logger.record(f"{phase}/updates", counter)
-            self.logger.record(f"{phase}/updates_per_second", done / max(time.time() - start, 1e-9))
-            self.logger.record(f"{phase}/learning_rate", self.policy.actor_optimizer.param_groups[0]["lr"])
-            self.logger.record("time/phase", str(phase))
-            self.logger.dump(step=self._n_updates)
-        if bar is not None:
-            bar.close()
-        self._advance_phase()
-        if self.phase is not phase and not notify_phase_end(self._phase_callback, phase):
-            self._stop_requested = True
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         """Online updates (called by SB3's ``learn`` loop): actor + critic on the full replay buffer."""

@@ -1,11 +1,13 @@
 """SB3 callbacks for the phases: the runners of the pre-online phases, and callbacks that observe them.
 
 - :class:`OfflinePhase` and :class:`ResetCriticAndWarmup` run the offline phase and the CFP warm-up inside
-  ``learn()`` (the only call RL Zoo makes). ``learn()`` inserts them automatically; list them yourself (e.g. in an RL
-  Zoo YAML ``callback:`` entry) to change their settings. Both are idempotent: a phase that has already run is not
-  run again, and a phase interrupted by a checkpoint resumes where it stopped.
+  ``learn()`` (the only call RL Zoo makes), through the model's one phase driver
+  (:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm.run_phases`). ``learn()`` inserts them automatically; list
+  them yourself (e.g. in an RL Zoo YAML ``callback:`` entry) to change their settings. Both are idempotent: a phase
+  that has already run is not run again, and a phase interrupted by a checkpoint resumes where it stopped.
 - :class:`PhaseCallback` is an SB3 callback that also sees the updates of the offline and warm-up phases (which take
-  no env step) and the end of each phase: :class:`Checkpoint` (atomic, exact-resume checkpoints in every phase) and
+  no env step) and the end of each phase: :class:`Checkpoint` (atomic, exact-resume checkpoints in every phase, in
+  the one checkpoint layout of :mod:`sb3_cfp.common.checkpoint_folder`), :class:`EveryNUpdates` and
   :class:`PhaseEvalCallback` (the paper's evaluation protocol after the offline phase, after the warm-up and during
   online fine-tuning) are built on it.
 """
@@ -15,7 +17,8 @@ from __future__ import annotations
 import json
 import os
 import pathlib
-import re
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -38,8 +41,7 @@ class OfflinePhase(BaseCallback):
         self.progress_bar = progress_bar
 
     def _on_training_start(self) -> None:
-        if self.model.phase == "offline":
-            self.model.pretrain(progress_bar=self.progress_bar)
+        self.model.run_phases("warmup", progress_bar=self.progress_bar)
 
     def _on_step(self) -> bool:
         return True
@@ -72,13 +74,31 @@ class ResetCriticAndWarmup(BaseCallback):
         self.progress_bar = progress_bar
 
     def _on_training_start(self) -> None:
-        if self.model.phase == "offline":
-            self.model.pretrain(progress_bar=self.progress_bar)
-        if self.model.phase == "warmup":
-            self.model.reset_critic_and_warmup(self.warmup_steps, self.q_loss, progress_bar=self.progress_bar)
+        run_pending_phases(self.model, self.warmup_steps, self.q_loss, self.progress_bar)
 
     def _on_step(self) -> bool:
         return True
+
+
+def run_pending_phases(
+    model: Any,
+    warmup_steps: int | None = None,
+    q_loss: bool | None = None,
+    progress_bar: bool | None = None,
+    callback: BaseCallback | None = None,
+) -> None:
+    """Run every pending pre-online phase of ``model``, with these warm-up settings while a warm-up is to come: what
+    :class:`ResetCriticAndWarmup` and RL Zoo's :class:`~sb3_cfp.zoo.callbacks.ZooPhases` do at training start.
+
+    :param model: a flow algorithm
+    :param warmup_steps: warm-up updates (default: the model's)
+    :param q_loss: keep the actor's Q-loss during warm-up (default: the model's)
+    :param progress_bar: show a progress bar per phase
+    :param callback: callbacks that observe these phases too (e.g. a :class:`Checkpoint`)
+    """
+    if model.phase != "online":
+        model.set_warmup(warmup_steps, q_loss)
+    model.run_phases("online", callback=callback, progress_bar=progress_bar)
 
 
 def reset_critic_and_warmup(
@@ -201,72 +221,68 @@ def notify_phase_end(callback: BaseCallback | None, phase: str) -> bool:
     return all([leaf.on_phase_end(str(phase)) for leaf in _leaves(callback) if isinstance(leaf, PhaseCallback)])
 
 
-_CHECKPOINT_RE = re.compile(r"^(?P<prefix>.+)_(?P<phase>offline|warmup|online)_(?P<count>\d+)\.zip$")
-_PHASE_ORDER = {"offline": 0, "warmup": 1, "online": 2}
+def phase_update_due(model: Any, every: int) -> bool:
+    """Whether the update just made ends a block of ``every`` updates of the offline phase or the warm-up.
 
-
-def checkpoint_name(prefix: str, phase: str, count: int) -> str:
-    """``<prefix>_<phase>_<count>.zip``: ``count`` is the phase's updates offline / in the warm-up, env steps online.
-
-    :param prefix: the name prefix
-    :param phase: 'offline', 'warmup' or 'online'
-    :param count: updates or env steps
+    :param model: a flow algorithm (in a pre-online phase: False online)
+    :param every: updates per block
     """
-    return f"{prefix}_{phase}_{count:010d}.zip"
+    return str(model.phase) != "online" and model.phase_state.updates() % every == 0
 
 
-def replay_buffer_name(model_file: str | os.PathLike[str]) -> pathlib.Path:
-    """The replay buffer saved beside a checkpoint (``<checkpoint>_replay_buffer.pkl``).
+class EveryNUpdates(PhaseCallback):
+    """Call ``function(model)`` every ``every`` updates of the offline phase or the warm-up, and when either ends
+    (the counterpart, in updates, of SB3's ``EveryNTimesteps``).
 
-    :param model_file: the checkpoint zip
+    :param every: updates between calls
+    :param function: what to call, with the model
+    :param phases: the phases it applies to ('offline', 'warmup')
+    :param verbose: callback verbosity
     """
-    path = pathlib.Path(model_file)
-    return path.with_name(path.stem + "_replay_buffer.pkl")
 
+    def __init__(
+        self,
+        every: int,
+        function: Callable[[Any], None],
+        phases: tuple[str, ...] = ("offline", "warmup"),
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.every = check_count("every", every, 1)
+        self.function = function
+        self.phases = tuple(phases)
 
-def list_checkpoints(save_dir: str | os.PathLike[str], prefix: str = "checkpoint") -> list[pathlib.Path]:
-    """The checkpoints in ``save_dir``, oldest first (by phase, then count).
+    def _on_update(self) -> bool:
+        if str(self.model.phase) in self.phases and phase_update_due(self.model, self.every):
+            self.function(self.model)
+        return True
 
-    :param save_dir: the directory of a :class:`Checkpoint` callback
-    :param prefix: its name prefix
-    """
-    found = []
-    for path in pathlib.Path(save_dir).glob(f"{prefix}_*.zip"):
-        match = _CHECKPOINT_RE.match(path.name)
-        if match is not None and match["prefix"] == prefix:
-            found.append((_PHASE_ORDER[match["phase"]], int(match["count"]), path))
-    return [path for _, _, path in sorted(found)]
-
-
-def latest_checkpoint(save_dir: str | os.PathLike[str], prefix: str = "checkpoint") -> pathlib.Path | None:
-    """The newest checkpoint in ``save_dir``, or None (load it with :func:`sb3_cfp.load`).
-
-    :param save_dir: the directory of a :class:`Checkpoint` callback
-    :param prefix: its name prefix
-    """
-    checkpoints = list_checkpoints(save_dir, prefix)
-    return checkpoints[-1] if checkpoints else None
+    def _on_phase_end(self, phase: str) -> bool:
+        if phase in self.phases:
+            self.function(self.model)
+        return True
 
 
 class Checkpoint(PhaseCallback):
     """Save the model every ``every`` offline / warm-up updates and every ``online_every`` env steps, atomically.
 
-    Each save writes a temporary file and renames it into place, so a process killed in the middle leaves the
-    previous checkpoint intact; only the last ``keep_last`` are kept. A checkpoint holds everything a resumed run
-    needs to continue exactly (weights, optimisers, phase counters, random state, the action queue) and, with
-    ``save_replay_buffer``, the replay buffer beside it (``<name>_replay_buffer.pkl``, written first). The ends of
-    the offline phase and of the warm-up are saved too. Online checkpoints are taken right after the update of
-    their env step, so a resumed run repeats no update and skips none.
+    Each checkpoint is a folder of the one checkpoint layout (:mod:`sb3_cfp.common.checkpoint_folder`, e.g.
+    ``0-offline-000000004000``), written under a temporary name and renamed into place, so a process killed in the
+    middle leaves the previous checkpoint intact; only the last ``keep_last`` are kept. A checkpoint holds
+    everything a resumed run needs to continue exactly (weights, optimisers, phase counters, random state, the action
+    queue) and, with ``save_replay_buffer``, the online rows of the replay buffer (the offline data are reloaded).
+    The ends of the offline phase and of the warm-up are saved too. Online checkpoints are taken right after the
+    update of their env step, so a resumed run repeats no update and skips none.
 
-    Resume with ``sb3_cfp.load_checkpoint(save_dir, env=...)`` (or :func:`latest_checkpoint` and
-    :func:`sb3_cfp.load`, plus ``load_replay_buffer``), then ``learn(remaining, reset_num_timesteps=False)``.
+    Resume with ``sb3_cfp.load_checkpoint(save_dir, env=...)``, then ``learn(remaining, reset_num_timesteps=False)``.
 
     :param save_dir: directory of the checkpoints
     :param every: offline / warm-up updates between checkpoints
     :param online_every: env steps between online checkpoints (default: ``every``); <= 0: none online
-    :param keep_last: how many checkpoints to keep (>= 1)
-    :param save_replay_buffer: also save the replay buffer (online checkpoints; offline data are reloaded instead)
-    :param name_prefix: file name prefix
+    :param keep_last: how many checkpoints to keep (>= 1; None: all)
+    :param save_replay_buffer: also save the online replay rows (online checkpoints)
+    :param extra: returns the JSON records stored with each checkpoint (``meta.json``'s ``extra``), called as it is
+        saved
     :param verbose: 1 prints each path
     """
 
@@ -275,18 +291,20 @@ class Checkpoint(PhaseCallback):
         save_dir: str | os.PathLike[str],
         every: int,
         online_every: int | None = None,
-        keep_last: int = 2,
+        keep_last: int | None = 2,
         save_replay_buffer: bool = False,
-        name_prefix: str = "checkpoint",
+        extra: Callable[[], dict[str, Any]] | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
         self.save_dir = pathlib.Path(save_dir)
         self.every = check_count("every", every, 1)
         self.online_every = self.every if online_every is None else int(online_every)
-        self.keep_last = check_count("keep_last", keep_last, 1)
+        self.keep_last = None if keep_last is None else check_count("keep_last", keep_last, 1)
         self.save_replay_buffer = bool(save_replay_buffer)
-        self.name_prefix = name_prefix
+        self.extra = extra
+        self.saved: list[pathlib.Path] = []
+        self.wall_s = 0.0
         self._last_online_save = -1
 
     def _init_callback(self) -> None:
@@ -294,14 +312,11 @@ class Checkpoint(PhaseCallback):
 
     def _on_update(self) -> bool:
         model = self.model
-        phase = str(model.phase)
-        if phase == "online":
-            if self.online_every > 0 and model.num_timesteps % self.online_every == 0:
-                self.save("online", model.num_timesteps)
-            return True
-        count = model.offline_updates if phase == "offline" else model.warmup_updates
-        if count % self.every == 0:
-            self.save(phase, count)
+        if str(model.phase) != "online":
+            if phase_update_due(model, self.every):
+                self.save()
+        elif self.online_every > 0 and model.num_timesteps % self.online_every == 0:
+            self.save()
         return True
 
     def _on_step(self) -> bool:
@@ -309,34 +324,31 @@ class Checkpoint(PhaseCallback):
         # Before learning starts there is no update to hang the online checkpoints on.
         if self.online_every > 0 and model.num_timesteps <= model.learning_starts:
             if model.num_timesteps % self.online_every == 0:
-                self.save("online", model.num_timesteps)
+                self.save()
         return True
 
     def _on_phase_end(self, phase: str) -> bool:
-        model = self.model
-        count = model.offline_updates if phase == "offline" else model.warmup_updates
-        self.save(phase, count)
+        self.save()
         return True
 
-    def save(self, phase: str, count: int) -> pathlib.Path:
-        """Write one checkpoint (and the replay buffer online, if asked), then drop the oldest beyond ``keep_last``.
+    def save(self) -> pathlib.Path:
+        """Write one checkpoint now (online: once per env step), then drop the oldest beyond ``keep_last``.
 
-        :param phase: the phase named in the file
-        :param count: updates (offline / warm-up) or env steps (online)
-        :return: the checkpoint path
+        :return: the checkpoint folder
         """
-        path = self.save_dir / checkpoint_name(self.name_prefix, phase, count)
-        if phase == "online" and count == self._last_online_save:
-            return path
-        if self.save_replay_buffer and phase == "online":
-            self.model.save_replay_buffer(replay_buffer_name(path))
-        self.model.save(path)
+        from sb3_cfp.common.checkpoint_folder import save_checkpoint
+
+        online = str(self.model.phase) == "online"
+        if online and self.model.num_timesteps == self._last_online_save:
+            return self.saved[-1]
+        start = time.perf_counter()
+        extra = None if self.extra is None else self.extra()
+        path = save_checkpoint(self.model, self.save_dir, self.keep_last, extra, online_buffer=self.save_replay_buffer)
+        self.wall_s += time.perf_counter() - start
         self.model.last_checkpoint = str(path)
-        if phase == "online":
-            self._last_online_save = count
-        for old in list_checkpoints(self.save_dir, self.name_prefix)[: -self.keep_last]:
-            old.unlink(missing_ok=True)
-            replay_buffer_name(old).unlink(missing_ok=True)
+        self.saved.append(path)
+        if online:
+            self._last_online_save = self.model.num_timesteps
         if self.verbose >= 1:
             print(f"Saved checkpoint {path}")
         return path

@@ -142,19 +142,17 @@ def build_model(config: Any, env: Any) -> Any:
 
 
 def load_kwargs(config: Any) -> dict[str, Any]:
-    """What a run sets on a loaded model: its post-offline settings (checked as the constructor checks them) and
-    its seed.
+    """What a run sets on a loaded model: its post-offline settings (checked as the constructor checks them; the
+    warm-up's by the model's ``set_warmup``, which ``load`` calls) and its seed.
 
     :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
     """
     from sb3_cfp.common.validation import check_count
 
     kwargs = config.online_kwargs
-    for name, low in (("warmup_steps", 0), ("learning_starts", 0), ("buffer_size", 1), ("stats_window_size", 1)):
+    for name, low in (("learning_starts", 0), ("buffer_size", 1), ("stats_window_size", 1)):
         if name in kwargs:
             kwargs[name] = check_count(name, kwargs[name], low)
-    if "warmup_q_loss" in kwargs:
-        kwargs["warmup_q_loss"] = bool(kwargs["warmup_q_loss"])
     return {**kwargs, "seed": config.seed}
 
 
@@ -169,7 +167,7 @@ def _save_model(model: Any, path: Path) -> None:
     model.save(path)  # atomic (a temporary file renamed into place)
 
 
-def run_phase_in_slices(
+def run_phase(
     model: Any,
     phase: str,
     checkpoint_dir: Path,
@@ -177,46 +175,46 @@ def run_phase_in_slices(
     records: dict[str, Any],
     curve: OfflineCurve | None = None,
 ) -> None:
-    """Run what remains of ``phase`` ('offline' or 'warmup') in slices of ``every`` updates, with a checkpoint
-    after each slice that leaves the phase unfinished; add the wall time and update count to
-    ``records["compute"][phase]``. With ``curve`` (offline phase only) the slices also end at every multiple of
-    ``curve.every`` updates, where the policy is evaluated (:class:`OfflineCurve`); the curve travels in the
-    checkpoints' records, so a resumed phase keeps its earlier points.
+    """Run what remains of ``phase`` ('offline' or 'warmup') through the model's phase driver
+    (:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm.run_phases`), with a
+    :class:`~sb3_cfp.common.callbacks.Checkpoint` every ``every`` updates and at the end of the phase (the run's
+    records in each); keep the wall time (evaluations and saving excluded) and update count in
+    ``records["compute"][phase]``. With ``curve`` (offline phase only) the policy is also evaluated every
+    ``curve.every`` updates and at the end of the phase (:class:`OfflineCurve`), before the checkpoint of the same
+    update; the curve travels in the checkpoints' records, so a resumed phase keeps its earlier points.
 
     :param model: the model (in ``phase``, or past it: then nothing runs)
-    :param phase: 'offline' (:meth:`pretrain`) or 'warmup' (:meth:`reset_critic_and_warmup`)
+    :param phase: 'offline' or 'warmup'
     :param checkpoint_dir: where the checkpoints go
     :param every: updates between checkpoints
     :param records: the job's records (stored in each checkpoint)
     :param curve: the offline learning curve to extend (None: no evaluation inside the phase)
     """
-    from sb3_cfp.experiments.checkpoints import save_checkpoint
+    from sb3_cfp.common.callbacks import Checkpoint, EveryNUpdates
+    from sb3_cfp.common.phases import Phase
 
-    if phase == "offline":
-        step, counter = model.pretrain, "offline_updates"
-    elif phase == "warmup":
-        step, counter = model.reset_critic_and_warmup, "warmup_updates"
-    else:
+    if phase not in ("offline", "warmup"):
         raise ValueError(f"phase must be 'offline' or 'warmup', not {phase!r}")
     if curve is not None and phase != "offline":
         raise ValueError("an offline learning curve is evaluated in the offline phase only")
     compute = records["compute"].setdefault(phase, {"wall_s": 0.0, "updates": 0})
     if model.phase == phase:
         model.ensure_offline_data()  # loading the dataset is not compute of the phase
-    while model.phase == phase:
-        done = int(getattr(model, counter))
-        slice_updates = every - done % every
-        if curve is not None:
-            slice_updates = min(slice_updates, curve.every - done % curve.every)
-        start = time.perf_counter()
-        step(steps=slice_updates)
-        compute["wall_s"] += time.perf_counter() - start
-        done = compute["updates"] = int(getattr(model, counter))
-        if curve is not None and (done % curve.every == 0 or model.phase != phase):
-            curve.evaluate(model, records)
-        if model.phase == phase and done % every == 0:
-            save_checkpoint(model, checkpoint_dir, extra=records)
-    compute["updates"] = int(getattr(model, counter))
+    evaluation_wall = lambda: records["compute"].get("evaluation", {}).get("wall_s", 0.0)  # noqa: E731
+    start, wall_before, evaluation_before = time.perf_counter(), compute["wall_s"], evaluation_wall()
+
+    def account() -> dict[str, Any]:
+        spent = time.perf_counter() - start - checkpoint.wall_s - (evaluation_wall() - evaluation_before)
+        compute["wall_s"] = wall_before + spent
+        compute["updates"] = int(model.phase_state.updates(Phase(phase)))
+        return records
+
+    checkpoint = Checkpoint(checkpoint_dir, every, online_every=0, keep_last=1, extra=account)
+    callbacks: list[Any] = [checkpoint]
+    if curve is not None:
+        callbacks.insert(0, EveryNUpdates(curve.every, lambda m: curve.evaluate(m, records), phases=("offline",)))
+    model.run_phases("warmup" if phase == "offline" else "online", callback=callbacks)
+    account()
 
 
 class OfflineCurve:
@@ -373,7 +371,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
             model = build_model(config, env)
         _attach_csv_logger(model, folder, status.attempt)
         curve = offline_curve_for(config, folder)
-        run_phase_in_slices(model, "offline", checkpoint_dir, config.checkpoint_every, records, curve)
+        run_phase(model, "offline", checkpoint_dir, config.checkpoint_every, records, curve)
         if curve is not None:
             curve.evaluator.close()
         _save_model(model, folder / "model.zip")  # with the random state at the end of the offline phase
@@ -540,7 +538,7 @@ class _Run:
 
     def checkpoint(self) -> None:
         """Save an online checkpoint with the records so far."""
-        from sb3_cfp.experiments.checkpoints import save_checkpoint
+        from sb3_cfp.common.checkpoint_folder import save_checkpoint
 
         self._account_online()
         save_checkpoint(self.model, self.checkpoint_dir, extra=self.records)
@@ -599,16 +597,14 @@ class _Run:
         self.records["data"] = data
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
             curve = offline_curve_for(config, self.folder)
-            run_phase_in_slices(
-                self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records, curve
-            )
+            run_phase(self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records, curve)
             if curve is not None:
                 curve.evaluator.close()
             self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
 
     def _warmup(self) -> None:
-        """The CFP warm-up in slices of ``checkpoint_every`` updates, with a checkpoint after each slice."""
-        run_phase_in_slices(self.model, "warmup", self.checkpoint_dir, self.config.checkpoint_every, self.records)
+        """The CFP warm-up, with a checkpoint every ``checkpoint_every`` updates and at its end."""
+        run_phase(self.model, "warmup", self.checkpoint_dir, self.config.checkpoint_every, self.records)
 
     def run(self, status: Any) -> None:
         """Everything after the offline phase (and the offline phase itself without reuse).

@@ -1,10 +1,10 @@
 """Callbacks the RL Zoo CLI adds to runs of the flow algorithms (see :mod:`sb3_cfp.zoo.exp_manager`).
 
 - :class:`ZooPhases` runs the pending offline and CFP warm-up phases, as the default
-  :class:`~sb3_cfp.common.callbacks.OfflinePhase` does, but in slices of ``save_freq`` updates with a checkpoint
-  after each slice, and evaluates once when they are over (online step 0). SB3's ``CheckpointCallback`` and
-  ``EvalCallback`` only fire on env steps, so without it a run interrupted in the offline or warm-up phase could
-  only resume from its final model.
+  :class:`~sb3_cfp.common.callbacks.OfflinePhase` does (through the model's one phase driver), with a
+  :class:`~sb3_cfp.common.callbacks.Checkpoint` every ``save_freq`` updates and at the end of each phase, and
+  evaluates once when they are over (online step 0). SB3's ``CheckpointCallback`` and ``EvalCallback`` only fire on
+  env steps, so without it a run interrupted in the offline or warm-up phase could only resume from its final model.
 - :class:`CSVLoggerCallback` adds a ``progress.csv`` output to the model's logger, so the run directory holds the
   logs of every phase (``offline/*``, ``warmup/*``, ``train/*``, ``eval/*``).
 """
@@ -17,21 +17,12 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.logger import CSVOutputFormat
 
 from sb3_cfp.common.base import FlowOffPolicyAlgorithm
-from sb3_cfp.common.callbacks import OfflinePhase
+from sb3_cfp.common.callbacks import Checkpoint, OfflinePhase, run_pending_phases
 
-PHASE_CHECKPOINT_TEMPLATE = "{prefix}_{phase}_{updates}_updates.zip"
-"""Name of a checkpoint saved during the offline / warm-up phase. It does not match RL Zoo's online pattern
-``rl_model_<n>_steps.zip`` (``enjoy --load-last-checkpoint``), whose step counts are env steps."""
-
-
-def phase_checkpoint_name(phase: str, updates: int, prefix: str = "rl_model") -> str:
-    """File name of a phase checkpoint, e.g. ``rl_model_offline_200000_updates.zip``.
-
-    :param phase: 'offline' or 'warmup'
-    :param updates: updates done in that phase when it was saved
-    :param prefix: the checkpoint prefix (RL Zoo uses 'rl_model')
-    """
-    return PHASE_CHECKPOINT_TEMPLATE.format(prefix=prefix, phase=phase, updates=updates)
+PHASE_CHECKPOINT_DIR = "checkpoints"
+"""Folder of the phase checkpoints inside the run directory (``<run>/checkpoints/0-offline-000000200000/model.zip``,
+the one checkpoint layout of :mod:`sb3_cfp.common.checkpoint_folder`). RL Zoo's own online checkpoints
+(``rl_model_<n>_steps.zip``, ``enjoy --load-last-checkpoint``) stay beside it."""
 
 
 class ZooPhases(OfflinePhase):
@@ -42,9 +33,8 @@ class ZooPhases(OfflinePhase):
     where it stopped, since the update counters are saved with it.
 
     :param save_freq: save a checkpoint every this many offline / warm-up updates (and at the end of each phase);
-        <= 0: no phase checkpoints, the phases run in one go
-    :param save_path: directory of the checkpoints
-    :param name_prefix: checkpoint name prefix (see :func:`phase_checkpoint_name`)
+        <= 0: no phase checkpoints
+    :param save_path: the run directory; the checkpoints go to its :data:`PHASE_CHECKPOINT_DIR`
     :param warmup_steps: CFP warm-up updates (default: the model's ``warmup_steps``)
     :param q_loss: actor Q-loss during the warm-up (default: the model's ``warmup_q_loss``)
     :param eval_callback: an ``EvalCallback`` to run once when the phases are over, at online step 0 (the first
@@ -57,7 +47,6 @@ class ZooPhases(OfflinePhase):
         self,
         save_freq: int = -1,
         save_path: str | None = None,
-        name_prefix: str = "rl_model",
         warmup_steps: int | None = None,
         q_loss: bool | None = None,
         eval_callback: EvalCallback | None = None,
@@ -67,48 +56,26 @@ class ZooPhases(OfflinePhase):
         super().__init__(progress_bar=progress_bar, verbose=verbose)
         if save_freq > 0 and save_path is None:
             raise ValueError("ZooPhases needs a save_path when save_freq > 0")
-        self.save_freq = int(save_freq)
-        self.save_path = save_path
-        self.name_prefix = name_prefix
         self.warmup_steps = warmup_steps
         self.q_loss = q_loss
         self.eval_callback = eval_callback
-        self.saved: list[str] = []
+        self.checkpoint = (
+            Checkpoint(os.path.join(save_path, PHASE_CHECKPOINT_DIR), save_freq, online_every=0, keep_last=None,
+                       verbose=verbose)
+            if save_freq > 0 and save_path is not None
+            else None
+        )  # fmt: skip
 
-    def _slice(self, done: int) -> int | None:
-        """Updates to run before the next checkpoint (None: all that remain)."""
-        if self.save_freq <= 0:
-            return None
-        return self.save_freq - done % self.save_freq
-
-    def _checkpoint(self, phase: str, updates: int) -> None:
-        if self.save_freq <= 0 or self.save_path is None:
-            return
-        path = os.path.join(self.save_path, phase_checkpoint_name(phase, updates, self.name_prefix))
-        self.model.save(path)
-        self.saved.append(path)
-        if self.verbose >= 1:
-            print(f"Saving {phase} checkpoint to {path}")
+    @property
+    def saved(self) -> list[str]:
+        """The phase checkpoints written so far (their ``model.zip``), oldest first."""
+        return [] if self.checkpoint is None else [str(path / "model.zip") for path in self.checkpoint.saved]
 
     def _on_training_start(self) -> None:
         model = self.model
         if not isinstance(model, FlowOffPolicyAlgorithm):
             raise TypeError(f"ZooPhases needs a flow algorithm, got {type(model).__name__}")
-        while model.phase == "offline":
-            model.pretrain(steps=self._slice(model.offline_updates), progress_bar=self.progress_bar)
-            self._checkpoint("offline", model.offline_updates)
-        first = True
-        while model.paradigm == "cfp" and model.phase == "warmup":
-            before = model.warmup_updates
-            model.reset_critic_and_warmup(
-                self.warmup_steps if first else None,
-                self.q_loss if first else None,
-                progress_bar=self.progress_bar,
-                steps=self._slice(model.warmup_updates),
-            )
-            first = False
-            if model.warmup_updates > before:
-                self._checkpoint("warmup", model.warmup_updates)
+        run_pending_phases(model, self.warmup_steps, self.q_loss, self.progress_bar, callback=self.checkpoint)
         if self.eval_callback is not None:
             self._evaluate_now()
 
