@@ -3,7 +3,7 @@
 :class:`FlowExperimentManager` changes four things, and only for the keys of :data:`sb3_cfp.registry.KEYS`:
 
 1. **Callbacks.** It adds :class:`~sb3_cfp.zoo.callbacks.ZooPhases` (offline / warm-up phases with a checkpoint
-   every ``--save-freq`` updates, then one evaluation at online step 0) and
+   every ``--save-freq`` updates in ``<run dir>/checkpoints/``, then one evaluation at online step 0) and
    :class:`~sb3_cfp.zoo.callbacks.CSVLoggerCallback` (``<run dir>/progress.csv``). With ``--save-replay-buffer``
    the online checkpoints of ``--save-freq`` also save the replay buffer (``rl_model_replay_buffer_<n>_steps.pkl``;
    RL Zoo itself only saves it with the final model).
@@ -48,7 +48,8 @@ def replay_buffer_path(model_path: str) -> str | None:
 
     ``<dir>/<prefix>_<n>_steps.zip`` (a ``CheckpointCallback`` checkpoint) goes with
     ``<dir>/<prefix>_replay_buffer_<n>_steps.pkl``; any other zip with ``<dir>/replay_buffer.pkl`` (RL Zoo's final
-    save). A phase checkpoint (``*_updates.zip``) has no buffer: it holds only offline data, which are reloaded.
+    save). A phase checkpoint (``checkpoints/<i>-<phase>-<n>/model.zip``, or ``*_updates.zip`` of earlier versions)
+    has no buffer: it holds only offline data, which are reloaded.
 
     :param model_path: path of the model zip
     """
