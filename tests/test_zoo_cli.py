@@ -97,9 +97,9 @@ def test_cli_fql_cfp_train_checkpoint_continue_enjoy(tmp_path: Path, ogbench_dat
         "best_model.zip",
         "0.monitor.csv",
         "replay_buffer.pkl",
-        "rl_model_offline_20_updates.zip",
-        "rl_model_offline_40_updates.zip",
-        "rl_model_warmup_20_updates.zip",
+        "checkpoints/0-offline-000000000020/model.zip",
+        "checkpoints/0-offline-000000000040/model.zip",
+        "checkpoints/1-warmup-000000000020/model.zip",
         "rl_model_100_steps.zip",
         "rl_model_replay_buffer_100_steps.pkl",
     ):
@@ -132,7 +132,7 @@ def test_cli_fql_cfp_train_checkpoint_continue_enjoy(tmp_path: Path, ogbench_dat
         "--seed",
         "1",
         "-i",
-        str(run / "rl_model_offline_20_updates.zip"),
+        str(run / "checkpoints/0-offline-000000000020/model.zip"),
     )
     assert "Resuming in phase 'offline': offline updates 20/40" in out
     run2 = logs / "fql_cfp" / f"{SMOKE_ENV}_2"
@@ -312,10 +312,12 @@ def test_cli_resume_with_i_after_sigkill_is_bit_identical(tmp_path: Path, ogbenc
     _cli("sb3_cfp.train", [*common, "-f", str(straight)], ogbench_data_dir)
     logs = tmp_path / "killed"
     run = logs / "fql_cfp" / f"{SMOKE_ENV}_1"
-    first = _train_and_kill([*common, "-f", str(logs)], ogbench_data_dir, run, "rl_model_offline_*_updates.zip")
+    first = _train_and_kill([*common, "-f", str(logs)], ogbench_data_dir, run, "checkpoints/0-offline-*/model.zip")
     run2 = logs / "fql_cfp" / f"{SMOKE_ENV}_2"
-    second = _train_and_kill([*common, "-f", str(logs), "-i", str(first)], ogbench_data_dir, run2, "rl_model_warmup_*")
-    assert "offline" in first.name and "warmup" in second.name
+    second = _train_and_kill(
+        [*common, "-f", str(logs), "-i", str(first)], ogbench_data_dir, run2, "checkpoints/1-warmup-*/model.zip"
+    )
+    assert "offline" in first.parent.name and "warmup" in second.parent.name
     _cli("sb3_cfp.train", [*common, "-f", str(logs), "-i", str(second)], ogbench_data_dir)
     import sb3_cfp
 

@@ -463,8 +463,10 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
             )
         model = cls._load_unchecked(path, env, device, None, False, True, False, kwargs)
         offline_updates = model.offline_updates
-        model.warmup_steps, model.warmup_q_loss = cls.default_warmup_steps, True
-        model.set_warmup(warmup_steps, warmup_q_loss)
+        model.set_warmup(
+            cls.default_warmup_steps if warmup_steps is None else warmup_steps,
+            True if warmup_q_loss is None else warmup_q_loss,
+        )
         model.policy.reset_critic()
         model._create_aliases()
         model.phase_state = PhaseState(Phase.WARMUP, offline_updates=offline_updates, critic_reset=True)
@@ -528,9 +530,9 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
 
         :param until: the first phase not to run ('warmup': the offline phase only; 'online': every pending one)
         :param steps: the most updates to run now (default: all that remain)
-        :param progress_bar: show a progress bar per phase (default: when ``verbose >= 1``)
         :param callback: callbacks that observe these updates (e.g. a
             :class:`~sb3_cfp.common.callbacks.Checkpoint`), besides those of a ``learn()`` in progress
+        :param progress_bar: show a progress bar per phase (default: when ``verbose >= 1``)
         """
         outer = self._phase_callback
         if callback is not None:
@@ -599,7 +601,7 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param steps: number of updates to run now (default: what remains of ``offline_steps``)
         :param progress_bar: show a progress bar (default: when ``verbose >= 1``)
         :param callback: callbacks that observe the updates (see :class:`~sb3_cfp.common.callbacks.PhaseCallback`);
-            inside ``learn()`` its own callbacks are used
+            inside ``learn()`` they observe them besides its own callbacks
         """
         if self.phase is not Phase.OFFLINE:
             raise RuntimeError(f"the offline phase is over (current phase: {self.phase})")
