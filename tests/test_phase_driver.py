@@ -80,22 +80,29 @@ def _run_route(route: str, folder: Path) -> Any:
     return model
 
 
+@pytest.fixture(scope="module")
+def end_of_warmup(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The model saved at the end of the warm-up by the plain methods."""
+    folder = tmp_path_factory.mktemp("reference")
+    _run_route("methods", folder)
+    return sb3_cfp.load(folder / EXPECTED[-1] / "model.zip")
+
+
 @pytest.mark.parametrize("route", ["methods", "learn", "zoo", "runner"])
 def test_every_way_in_runs_the_one_driver_and_writes_the_same_checkpoints(
-    route: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    route: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, end_of_warmup: Any
 ) -> None:
     saved, runs = _spy(monkeypatch)
-    model = _run_route(route, tmp_path / route)
+    model = _run_route(route, tmp_path)
     assert runs, f"the {route} route did not go through PhaseDriver.run"
     assert saved == EXPECTED
     assert model.offline_updates == OFFLINE and model.warmup_updates == WARMUP
     # the same parameters at the end of the warm-up, whichever way the phases ran
-    newest = checkpoint_folder.latest_checkpoint(tmp_path / route / ("checkpoints" if route == "zoo" else ""))
+    newest = checkpoint_folder.latest_checkpoint(tmp_path / "checkpoints" if route == "zoo" else tmp_path)
     assert newest is not None and newest.name == EXPECTED[-1]
-    reference = _run_route("methods", tmp_path / "reference")
-    ends = [sb3_cfp.load(p / EXPECTED[-1] / "model.zip") for p in (tmp_path / "reference", newest.parent)]
-    _assert_same(*ends)
-    assert ends[0].phase == ends[1].phase == reference.phase == "online"
+    end = sb3_cfp.load(newest / "model.zip")
+    _assert_same(end, end_of_warmup)
+    assert end.phase == "online" and (end.offline_updates, end.warmup_updates) == (OFFLINE, WARMUP)
 
 
 def test_a_run_checkpoint_folder_of_the_earlier_runner_resumes_exactly(tmp_path: Path) -> None:
@@ -125,6 +132,8 @@ def test_a_run_checkpoint_folder_of_the_earlier_runner_resumes_exactly(tmp_path:
     assert resumed_records["compute"]["warmup"]["updates"] == WARMUP
     assert resumed_records["compute"]["warmup"]["wall_s"] >= 0.1
     assert sb3_cfp.load_checkpoint(checkpoints, dataset=make_dataset(4)).warmup_updates == WARMUP  # its own save
+    with pytest.raises(sb3_cfp.CheckpointError, match=r"is a directory, a checkpoint folder: pass '.*model\.zip'"):
+        sb3_cfp.load(latest_checkpoint(checkpoints))
 
 
 def test_load_checkpoint_names_model_files_of_the_earlier_flat_layout(tmp_path: Path) -> None:

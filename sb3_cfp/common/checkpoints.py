@@ -76,9 +76,13 @@ def _locate(path: str | os.PathLike[str]) -> pathlib.Path:
     if not location.exists() and location.with_suffix(".zip").exists():
         location = location.with_suffix(".zip")
     if location.is_dir():
+        inside = location / "model.zip"
+        what = "not a saved model: pass the .zip file"
+        if inside.is_file():
+            what = f"a checkpoint folder: pass {str(inside)!r}"
         raise CheckpointError(
-            f"{os.fspath(path)!r} is a directory, not a saved model: pass the .zip file (sb3_cfp.load_checkpoint(dir) "
-            "loads the newest checkpoint a Checkpoint callback wrote there)"
+            f"{os.fspath(path)!r} is a directory, {what} (sb3_cfp.load_checkpoint(dir) loads the newest checkpoint "
+            "folder under dir)"
         )
     if not location.is_file():
         raise FileNotFoundError(f"no saved model at {os.fspath(path)!r}")

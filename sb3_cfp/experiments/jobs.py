@@ -596,11 +596,13 @@ class _Run:
             _attach_csv_logger(self.model, self.folder, status.attempt)
         self.records["data"] = data
         if self.model.phase == "offline":  # no reuse: the offline phase runs (or continues) here
+            # marked before the phase runs, so that its checkpoints (the one at its end too) carry the mark
+            offline = self.records["compute"].setdefault("offline", {"wall_s": 0.0, "updates": 0})
+            offline.update(shared_by=1, computed_in="this run")
             curve = offline_curve_for(config, self.folder)
             run_phase(self.model, "offline", self.checkpoint_dir, config.checkpoint_every, self.records, curve)
             if curve is not None:
                 curve.evaluator.close()
-            self.records["compute"]["offline"].update(shared_by=1, computed_in="this run")
 
     def _warmup(self) -> None:
         """The CFP warm-up, with a checkpoint every ``checkpoint_every`` updates and at its end."""
