@@ -62,24 +62,23 @@ def run(key: str, route: str) -> dict[str, str]:
         model.learn(ONLINE)
         out["online"] = digest(model)
         return out
-    if route == "methods":
-        model.pretrain()
-    else:
-        model.pretrain(steps=OFFLINE // 2)
-        model = reload(model)
-        model.pretrain()
+    model = run_phase(model, "pretrain", OFFLINE, route)
     out["offline"] = digest(model)
     if cfp:
-        if route == "methods":
-            model.reset_critic_and_warmup()
-        else:
-            model.reset_critic_and_warmup(steps=WARMUP // 2)
-            model = reload(model)
-            model.reset_critic_and_warmup()
+        model = run_phase(model, "reset_critic_and_warmup", WARMUP, route)
         out["warmup"] = digest(model)
     model.learn(ONLINE)
     out["online"] = digest(model)
     return out
+
+
+def run_phase(model: Any, method: str, length: int, route: str) -> Any:
+    """Run a pre-online phase with ``model.<method>()``: at once, or (``sliced``) half, save/load, the rest."""
+    if route == "sliced":
+        getattr(model, method)(steps=length // 2)
+        model = reload(model)
+    getattr(model, method)()
+    return model
 
 
 def reload(model: Any) -> Any:

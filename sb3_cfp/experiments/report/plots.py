@@ -36,6 +36,32 @@ def shared_data_label(report: dict[str, Any]) -> str:
     return labels.pop() if len(labels) == 1 else "data differ per task (see the per-task curves)"
 
 
+def _curve(ax: Any, curve: dict[str, Any], centre: str, method: str, colors: dict[str, Any], ylabel: str) -> None:
+    """One method's curve against online steps with its 95% CI band (rliable's sample-efficiency plot).
+
+    :param ax: the axes
+    :param curve: ``steps``, the ``centre`` values, ``ci_low`` and ``ci_high``
+    :param centre: the key of the line's values (``mean`` or ``iqm``)
+    :param method: the method (its colour and legend name)
+    :param colors: colour per method
+    :param ylabel: the y-axis label
+    """
+    from rliable import plot_utils
+
+    plot_utils.plot_sample_efficiency_curve(
+        np.asarray(curve["steps"]),
+        {method: np.asarray(curve[centre])},
+        {method: np.asarray([curve["ci_low"], curve["ci_high"]])},
+        algorithms=[method],
+        colors=colors,
+        ax=ax,
+        xlabel="online env steps",
+        ylabel=ylabel,
+        labelsize="medium",
+        ticklabelsize="medium",
+    )
+
+
 def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
     """Success vs online steps per task (mean over seeds, 95% CI band), one panel per task, titled with the task
     and what its data were (:func:`data_label`).
@@ -44,7 +70,6 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
     :param path: the PNG file
     :param dpi: resolution
     """
-    from rliable import plot_utils
 
     plt = pyplot()
     tasks = report["tasks"]
@@ -55,18 +80,7 @@ def plot_curves(report: dict[str, Any], path: Path, dpi: int = DPI) -> None:
         methods = list(report["curves"][task])
         for method in methods:
             c = report["curves"][task][method]
-            plot_utils.plot_sample_efficiency_curve(
-                np.asarray(c["steps"]),
-                {method: np.asarray(c["mean"])},
-                {method: np.asarray([c["ci_low"], c["ci_high"]])},
-                algorithms=[method],
-                colors=_colors(report["methods"]),
-                ax=ax,
-                xlabel="online env steps",
-                ylabel="success rate",
-                labelsize="medium",
-                ticklabelsize="medium",
-            )
+            _curve(ax, c, "mean", method, _colors(report["methods"]), "success rate")
         ax.set_title(f"{task}\n{report['data_labels'][task]}", fontsize="medium")
         ax.set_ylim(-0.02, 1.02)
     for ax in list(axes.flat)[len(tasks) :]:
@@ -87,24 +101,14 @@ def plot_aggregate_curves(
     :param methods: which methods (default: all)
     :param dpi: resolution
     """
-    from rliable import plot_utils
 
     plt = pyplot()
     methods = list(methods or report["aggregate_curves"])
     fig, ax = plt.subplots(figsize=(6, 4))
     for method in methods:
         c = report["aggregate_curves"][method]
-        plot_utils.plot_sample_efficiency_curve(
-            np.asarray(c["steps"]),
-            {method: np.asarray(c["iqm"])},
-            {method: np.asarray([c["ci_low"], c["ci_high"]])},
-            algorithms=[method],
-            colors=_colors(report["methods"]),
-            ax=ax,
-            xlabel="online env steps",
-            ylabel=f"IQM success ({len(report['aggregate_tasks'])} tasks)",
-            labelsize="medium",
-            ticklabelsize="medium",
+        _curve(
+            ax, c, "iqm", method, _colors(report["methods"]), f"IQM success ({len(report['aggregate_tasks'])} tasks)"
         )
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(shared_data_label(report), fontsize="medium")
@@ -149,7 +153,6 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = DPI)
     :param path: the PNG file
     :param dpi: resolution
     """
-    from rliable import plot_utils
 
     plt = pyplot()
     methods = [m for m in report["aggregate_curves"] if m.partition(" ")[0] == algo]
@@ -157,18 +160,7 @@ def plot_ablation(report: dict[str, Any], algo: str, path: Path, dpi: int = DPI)
     colors = _colors(methods)
     for method in methods:
         c = report["aggregate_curves"][method]
-        plot_utils.plot_sample_efficiency_curve(
-            np.asarray(c["steps"]),
-            {method: np.asarray(c["iqm"])},
-            {method: np.asarray([c["ci_low"], c["ci_high"]])},
-            algorithms=[method],
-            colors=colors,
-            ax=left,
-            xlabel="online env steps",
-            ylabel="IQM success",
-            labelsize="medium",
-            ticklabelsize="medium",
-        )
+        _curve(left, c, "iqm", method, colors, "IQM success")
     left.set_ylim(-0.02, 1.02)
     _axis_legend(left, methods, colors, [_setting_name(m) for m in methods])
     points = [report["aggregates"][m]["online"]["iqm"] for m in methods]
