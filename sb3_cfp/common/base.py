@@ -873,6 +873,17 @@ class FlowOffPolicyAlgorithm(OffPolicyAlgorithm):
                 break
         return infos
 
+    def _notify_phase_end(self, phase: str) -> bool:
+        """Tell the phase callbacks of the call in progress that ``phase`` is complete (the driver calls this, so
+        that :mod:`~sb3_cfp.common.phases` need not import the callbacks).
+
+        :param phase: 'offline' or 'warmup'
+        :return: False if one of them asks to stop
+        """
+        from sb3_cfp.common.callbacks import notify_phase_end
+
+        return notify_phase_end(self._phase_callback, phase)
+
     def _record(self, prefix: str, infos: dict[str, list[th.Tensor]]) -> None:
         for key, values in infos.items():
             self.logger.record(f"{prefix}/{key}", th.stack(values).mean().item())

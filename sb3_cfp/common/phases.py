@@ -145,7 +145,7 @@ class PhaseDriver:
 
     Updates run in slices of ``phase_log_interval`` (the logger is dumped after each); PhaseCallbacks see every
     update and the end of each phase (:func:`~sb3_cfp.common.callbacks.notify_update`,
-    :func:`~sb3_cfp.common.callbacks.notify_phase_end`), which is where checkpoints are taken
+    :meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm._notify_phase_end`), which is where checkpoints are taken
     (:class:`~sb3_cfp.common.callbacks.Checkpoint`). A callback returning False stops the run.
 
     :param model: a :class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`
@@ -200,8 +200,6 @@ class PhaseDriver:
         :param steps: the most updates to run now (None: all that remain)
         :param progress_bar: show a progress bar per phase (default: when ``verbose >= 1``)
         """
-        from sb3_cfp.common.callbacks import notify_phase_end
-
         model = self.model
         budget = steps
         while PHASE_ORDER.index(self.state.phase) < PHASE_ORDER.index(until) and not model._stop_requested:
@@ -215,7 +213,7 @@ class PhaseDriver:
             self.advance()
             if self.state.phase is phase:
                 break
-            if not notify_phase_end(model._phase_callback, phase):
+            if not model._notify_phase_end(phase):
                 model._stop_requested = True
             if budget is not None:
                 budget -= done
