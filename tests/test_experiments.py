@@ -62,6 +62,12 @@ def snapshot(folder: Path) -> dict[str, tuple[int, bytes]]:
     return {str(p): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+def records_of(folder: Path) -> dict[str, tuple[int, bytes]]:
+    """:func:`snapshot` of a finished run without its ``checkpoints/`` (which a killed driver may leave behind, and
+    the next driver removes)."""
+    return {k: v for k, v in snapshot(folder).items() if "checkpoints" not in Path(k).relative_to(folder).parts}
+
+
 def policy_state(path: Path) -> dict[str, th.Tensor]:
     with zipfile.ZipFile(path) as archive:
         return th.load(io.BytesIO(archive.read("policy.pth")), weights_only=False)

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_experiments import REPO, check_record, run_folders, snapshot, status_of, tiny_grid, write_grid
+from test_experiments import REPO, check_record, records_of, run_folders, status_of, tiny_grid, write_grid
 
 from sb3_cfp.experiments.store import read_json
 
@@ -115,14 +115,14 @@ def test_a_second_driver_is_refused_and_takes_over_after_a_sigkill(ogbench_data_
     finally:
         _kill_group(first)
     before = _attempt_pids(results)
-    finished = {str(f): snapshot(f) for f in run_folders(results) if status_of(f) == "done"}
+    finished = {str(f): records_of(f) for f in run_folders(results) if status_of(f) == "done"}
     assert 1 <= len(finished) < 3
     assert all(pid != second.pid for attempts in before.values() for pid, _ in attempts)  # the refused one wrote none
     third = _driver(grid_file, results, "--workers", "1")
     out, err = third.communicate(timeout=600)
     assert third.returncode == 0, err
     assert f"{3 - len(finished)} runs done, {len(finished)} finished before, 0 failed" in out
-    assert all(snapshot(Path(f)) == shot for f, shot in finished.items())  # nothing finished was run again
+    assert all(records_of(Path(f)) == shot for f, shot in finished.items())  # nothing finished was run again
     for folder in run_folders(results):
         check_record(folder, "cfp")  # complete records: no evaluation lost or repeated
     after = _attempt_pids(results)

@@ -19,9 +19,9 @@ from test_experiments import (
     TASK,
     check_record,
     policy_state,
+    records_of,
     run_folders,
     same_state,
-    snapshot,
     status_of,
     tiny_grid,
     write_grid,
@@ -196,10 +196,10 @@ def test_sigkill_mid_grid_then_rerun_finishes_only_the_missing_runs(ogbench_data
         process.wait()
     assert process.returncode == -signal.SIGKILL
     assert 1 <= len(done) < 4, "the grid must be killed after its first run and before its last"
-    finished = {f: snapshot(f) for f in run_folders(results) if status_of(f) == "done"}
+    finished = {f: records_of(f) for f in run_folders(results) if status_of(f) == "done"}
     summary = run_grid(load_grid(grid_file), results, backend="serial", printer=None)
     assert summary.skipped == len(finished) and summary.done == 4 - len(finished) and not summary.failed
-    assert all(snapshot(f) == before for f, before in finished.items())  # finished runs untouched
+    assert all(records_of(f) == before for f, before in finished.items())  # finished runs untouched
     for folder in run_folders(results):
         check_record(folder, "cfp")
     statuses = [read_json(f / "status.json") for f in run_folders(results)]
@@ -344,3 +344,21 @@ def test_an_offline_curve_evaluates_inside_the_offline_phase_without_changing_it
     assert "too few seeds (1 < 3)" in (tmp_path / "plateau" / "plateau.md").read_text()
     with Image.open(tmp_path / "plateau" / "offline_curves.png") as image:
         assert round(image.info["dpi"][0]) >= 150
+
+
+def test_the_next_driver_removes_the_checkpoints_a_killed_one_left_in_a_finished_run(
+    ogbench_data_dir: Path, tmp_path: Path
+) -> None:
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[0])
+    del spec["algorithm_overrides"]
+    results = tmp_path / "res"
+    assert run_grid(load_grid(spec), results, backend="serial", printer=None).done == 1
+    (folder,) = run_folders(results)
+    assert not (folder / "checkpoints").exists()
+    left = folder / "checkpoints" / "2-online-000000000020"  # as if killed between the run's end and its clean-up
+    left.mkdir(parents=True)
+    (left / "model.zip").write_bytes(b"x")
+    before = records_of(folder)
+    summary = run_grid(load_grid(spec), results, backend="serial", printer=None)
+    assert summary.skipped == 1 and summary.done == 0
+    assert not (folder / "checkpoints").exists() and records_of(folder) == before

@@ -29,6 +29,7 @@ from sb3_cfp.common.checkpoint_folder import (
 
 __all__ = [
     "BUFFER_FIELDS",
+    "discard_checkpoints",
     "checkpoint_name",
     "latest_checkpoint",
     "list_checkpoints",
@@ -93,3 +94,24 @@ def load_checkpoint(checkpoint: str | Path, algo: str, env: Any, **kwargs: Any) 
     model = load_model(folder / "model.zip", algo, env, **kwargs)
     restore_checkpoint_buffer(model, folder)
     return model
+
+
+def discard_checkpoints(run_folder: str | Path) -> None:
+    """Remove the checkpoints of a finished run (its model and records stay).
+
+    A run removes them when it ends; a driver killed between the run's end and that removal leaves them behind, and
+    the next driver removes them when it finds the run finished. A failure to remove is reported, not raised: the run
+    itself is done.
+
+    :param run_folder: the run's folder (its checkpoints are in ``checkpoints/``)
+    """
+    import shutil
+    import warnings
+
+    path = Path(run_folder) / "checkpoints"
+    if not path.exists():
+        return
+    try:
+        shutil.rmtree(path)
+    except OSError as exc:
+        warnings.warn(f"could not remove the checkpoints of the finished run in {path}: {exc}", stacklevel=2)

@@ -25,7 +25,6 @@ marked ``reused_from``, instead of running the episodes again. A file whose mode
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -347,7 +346,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     :param job: ``{"job_id", "kind": "pretrain", "dir", "config", "shared_by"}``
     """
     from sb3_cfp.common.atomic import write_json
-    from sb3_cfp.experiments.checkpoints import latest_checkpoint, load_checkpoint, read_meta
+    from sb3_cfp.experiments.checkpoints import discard_checkpoints, latest_checkpoint, load_checkpoint, read_meta
     from sb3_cfp.experiments.grid import RunConfig
     from sb3_cfp.experiments.store import StatusFile, has_pretrained_model
 
@@ -391,7 +390,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         write_json(folder / "compute.json", records["compute"])
         status.data["compute"] = records["compute"]
         status.finish()
-        shutil.rmtree(checkpoint_dir, ignore_errors=True)
+        discard_checkpoints(folder)
         env.close()
         return {"skipped": False}
     except BaseException as exc:
@@ -671,6 +670,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     :param job: ``{"job_id", "kind": "run", "dir", "config", "pretrained_dir"}``
     """
     from sb3_cfp.common.atomic import write_json
+    from sb3_cfp.experiments.checkpoints import discard_checkpoints
     from sb3_cfp.experiments.store import StatusFile, is_done, read_json
 
     run = _Run(job)
@@ -701,7 +701,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     try:
         run.run(status)
         status.finish()
-        shutil.rmtree(run.checkpoint_dir, ignore_errors=True)
+        discard_checkpoints(run.folder)
         return {"skipped": False}
     except BaseException as exc:
         status.fail(exc)

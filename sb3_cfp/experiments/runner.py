@@ -102,11 +102,16 @@ def plan_jobs(grid: Grid, root: str | Path) -> tuple[list[Job], int]:
     :param grid: the grid
     :param root: its results directory
     """
+    from sb3_cfp.experiments.checkpoints import discard_checkpoints
+
     root = Path(root)
     jobs: list[Job] = []
     finished = 0
     for key, runs in grid.pretrain_groups().items():
         todo = [r for r in runs if not is_done(run_dir(root, r), r.config_hash)]
+        for run in runs:
+            if run not in todo:  # a driver killed between a run's end and its clean-up left its checkpoints
+                discard_checkpoints(run_dir(root, run))
         finished += len(runs) - len(todo)
         if not todo:
             continue
