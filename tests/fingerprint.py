@@ -6,7 +6,9 @@ For every algorithm the same tiny run is made three ways -- the phase methods on
 the phase methods in slices with a save/load in between -- and the SHA-256 of all parameters (and of both
 optimisers' states) is recorded after the offline phase, after the warm-up (CFP) and after the online steps. A change
 that claims to keep the numerics leaves this file's output byte-identical on the same machine and torch build;
-``tests/test_fingerprints.py`` compares it with the committed record made on a machine of the same kind.
+``tests/test_fingerprints.py`` compares it with the committed record made on a machine of the same kind
+(``tests/fingerprints.json`` is a list of such outputs, one per kind of machine: make a new kind's record from the
+code as it was before the change being checked, and add it to the list).
 """
 
 from __future__ import annotations

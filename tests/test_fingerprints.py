@@ -1,6 +1,6 @@
 """The seeded tiny runs of all 8 classes: every way of running the phases gives the same parameters, and on a machine
-of the recorded kind the very parameters recorded before the code was last restructured (``tests/fingerprints.json``,
-made by ``python tests/fingerprint.py``)."""
+of a recorded kind the very parameters recorded before the code was last restructured (``tests/fingerprints.json``:
+one record per kind of machine, each made by ``python tests/fingerprint.py`` from the code before the change)."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ def test_every_route_gives_the_same_parameters(made: dict) -> None:
 
 
 def test_parameters_match_the_record(made: dict) -> None:
-    record = json.loads(RECORD.read_text())
-    if made["machine"] != record["machine"]:
-        pytest.skip(
-            f"the record was made on {record['machine']}, this is {made['machine']}: floats may round differently"
-        )
-    assert made["runs"] == record["runs"]
+    records = json.loads(RECORD.read_text())
+    same_kind = [record for record in records if record["machine"] == made["machine"]]
+    if not same_kind:
+        kinds = [record["machine"] for record in records]
+        pytest.skip(f"the records were made on {kinds}, this is {made['machine']}: floats may round differently")
+    assert made["runs"] == same_kind[0]["runs"]

@@ -27,9 +27,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_cfp.common.checkpoints import write_atomic
+from sb3_cfp.common.atomic import write_atomic
+from sb3_cfp.common.checks import check_count
 from sb3_cfp.common.evaluation import evaluate_episodes, evaluation_envs
-from sb3_cfp.common.validation import check_count
 
 
 class OfflinePhase(BaseCallback):

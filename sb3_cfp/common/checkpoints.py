@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from sb3_cfp.common.atomic import write_atomic as write_atomic  # re-exported: base and callbacks import it here
 from sb3_cfp.version import __version__
 
 FORMAT_VERSION = 2

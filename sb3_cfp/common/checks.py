@@ -2,9 +2,8 @@
 the library's warnings.
 
 The module imports numpy only, so the networks, the flow maths and the toy that use these checks load neither
-gymnasium nor Stable-Baselines3. The checks that need those are in :mod:`sb3_cfp.common.validation`, which is also
-the public home of all of them. Errors name the parameter and the value, so a bad YAML entry or keyword argument is
-found at once.
+gymnasium nor Stable-Baselines3. The checks that need those are in :mod:`sb3_cfp.common.validation`. Errors
+name the parameter and the value, so a bad YAML entry or keyword argument is found at once.
 """
 
 from __future__ import annotations

@@ -39,8 +39,8 @@ import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_cfp.common.checkpoints import isolated_rng
+from sb3_cfp.common.checks import check_count
 from sb3_cfp.common.chunking import ActionQueue
-from sb3_cfp.common.validation import check_count
 
 SUCCESS_KEYS: tuple[str, ...] = ("success", "is_success")
 """The ``info`` keys of an episode's success, in the order they are read (the first one present counts)."""

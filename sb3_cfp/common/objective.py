@@ -24,9 +24,9 @@ from typing import NamedTuple, TypeVar
 import torch as th
 
 from sb3_cfp.common.buffers import ChunkSamples
+from sb3_cfp.common.checks import user_stacklevel
 from sb3_cfp.common.networks import CriticEnsemble, aggregate_q
 from sb3_cfp.common.policies import FlowPolicy
-from sb3_cfp.common.validation import user_stacklevel
 
 Result = TypeVar("Result")
 

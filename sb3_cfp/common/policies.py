@@ -17,11 +17,11 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
+from sb3_cfp.common.checks import check_count, check_q_agg, user_stacklevel
 from sb3_cfp.common.chunking import ActionQueue
 from sb3_cfp.common.flow import OneStepPolicy, VelocityField
 from sb3_cfp.common.networks import CriticEnsemble
 from sb3_cfp.common.precision import check_precision
-from sb3_cfp.common.validation import check_count, check_q_agg, user_stacklevel
 
 DEFAULT_ARCH = [512, 512, 512, 512]
 

@@ -1,8 +1,8 @@
 """Hyperparameter checks, each defined once; every public constructor that takes the value calls the same check.
 
-The value checks that need numpy only are defined in :mod:`sb3_cfp.common.checks` (so that the networks, the flow
-maths and the toy import no Stable-Baselines3) and are importable from here too; this module adds the checks of the
-model's arguments that need gymnasium or the chunk replay buffer. Errors name the parameter and the value, so a bad
+The value checks that need numpy only are in :mod:`sb3_cfp.common.checks` (so that the networks, the flow maths
+and the toy import no Stable-Baselines3); this module holds the checks of the model's arguments that need gymnasium
+or the chunk replay buffer. Errors name the parameter and the value, so a bad
 YAML entry or keyword argument is found at once.
 """
 
@@ -13,32 +13,6 @@ from typing import Any
 import gymnasium as gym
 
 from sb3_cfp.common.buffers import ChunkReplayBuffer
-from sb3_cfp.common.checks import (
-    Q_AGGREGATIONS,
-    check_choice,
-    check_count,
-    check_non_negative_real,
-    check_offline_ratio,
-    check_positive_real,
-    check_q_agg,
-    check_real,
-    user_stacklevel,
-)
-
-__all__ = [
-    "Q_AGGREGATIONS",
-    "check_choice",
-    "check_count",
-    "check_env_id",
-    "check_no_memory_optimisation",
-    "check_non_negative_real",
-    "check_offline_ratio",
-    "check_positive_real",
-    "check_q_agg",
-    "check_real",
-    "check_replay_buffer_class",
-    "user_stacklevel",
-]
 
 
 def check_env_id(env_id: str) -> str:

@@ -156,7 +156,7 @@ def load_kwargs(config: Any) -> dict[str, Any]:
 
     :param config: a :class:`~sb3_cfp.experiments.grid.RunConfig`
     """
-    from sb3_cfp.common.validation import check_count
+    from sb3_cfp.common.checks import check_count
 
     kwargs = config.online_kwargs
     for name, low in (("learning_starts", 0), ("buffer_size", 1), ("stats_window_size", 1)):

@@ -6,10 +6,10 @@ from typing import Any, ClassVar
 
 import torch as th
 
+from sb3_cfp.common.checks import check_count
 from sb3_cfp.common.flow import euler_integrate
 from sb3_cfp.common.networks import aggregate_q
 from sb3_cfp.common.policies import FlowPolicy
-from sb3_cfp.common.validation import check_count
 
 
 class QCPolicy(FlowPolicy):

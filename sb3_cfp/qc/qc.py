@@ -24,10 +24,10 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
+from sb3_cfp.common.checks import check_count
 from sb3_cfp.common.flow import flow_matching_loss
 from sb3_cfp.common.objective import StepNoise
 from sb3_cfp.common.policies import FlowPolicy
-from sb3_cfp.common.validation import check_count
 from sb3_cfp.qc.policies import QCPolicy
 
 

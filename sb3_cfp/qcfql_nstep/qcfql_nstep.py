@@ -31,10 +31,10 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cfp.common.base import FlowOffPolicyAlgorithm, base_arguments
 from sb3_cfp.common.buffers import ChunkReplayBuffer, ChunkSamples
+from sb3_cfp.common.checks import check_choice, check_non_negative_real
 from sb3_cfp.common.flow import euler_integrate, flow_matching_loss
 from sb3_cfp.common.objective import StepNoise, q_term
 from sb3_cfp.common.policies import FlowPolicy
-from sb3_cfp.common.validation import check_choice, check_non_negative_real
 from sb3_cfp.qcfql_nstep.policies import QCFQLNStepPolicy
 
 BC_LOSSES = ("flow_matching", "action_mse")

@@ -86,6 +86,21 @@ def significance(cfp: dict[str, Any], o2o: dict[str, Any]) -> str:
     return ""
 
 
+def _task_by_method(report: dict[str, Any], cell: Callable[[str, str, dict[str, Any]], str]) -> list[list[str]]:
+    """Rows of a task × method table: the task, then ``cell(task, method, entry)`` per method (``--`` where the
+    method has no entry for the task).
+
+    :param report: the result of :func:`analyse`
+    :param cell: the text of one method's cell
+    """
+    rows = []
+    for task in report["tasks"]:
+        entries = report["per_task"][task]
+        cells = (cell(task, m, e) if (e := entries.get(m)) is not None else "--" for m in report["methods"])
+        rows.append([task, *cells])
+    return rows
+
+
 def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
     """The paper-style table: one row per task, one column per method, ``offline → online`` success (%).
 
@@ -98,25 +113,18 @@ def per_task_table(report: dict[str, Any], latex: bool = False) -> str:
     methods = report["methods"]
     pairs = dict(cfp_pairs(methods))
     header = ["Task", *[method_header(m) for m in methods]]
-    rows = []
-    for task in report["tasks"]:
-        cells = [task]
-        for method in methods:
-            entry = report["per_task"][task].get(method)
-            if entry is None:
-                cells.append("--")
-                continue
-            online = has_online_phase(report, task, method)
-            text = _cell(entry, latex, online)
-            mark = ""
-            if online and method in pairs and pairs[method] in report["per_task"][task]:
-                mark = significance(entry, report["per_task"][task][pairs[method]])
-            if latex:
-                text = f"\\textbf{{{text}}}" if mark == "better" else f"\\textit{{{text}}}" if mark == "worse" else text
-            else:
-                text += " ▲" if mark == "better" else " ▼" if mark == "worse" else ""
-            cells.append(text)
-        rows.append(cells)
+
+    def cell(task: str, method: str, entry: dict[str, Any]) -> str:
+        online = has_online_phase(report, task, method)
+        text = _cell(entry, latex, online)
+        mark = ""
+        if online and method in pairs and pairs[method] in report["per_task"][task]:
+            mark = significance(entry, report["per_task"][task][pairs[method]])
+        if latex:
+            return f"\\textbf{{{text}}}" if mark == "better" else f"\\textit{{{text}}}" if mark == "worse" else text
+        return text + (" ▲" if mark == "better" else " ▼" if mark == "worse" else "")
+
+    rows = _task_by_method(report, cell)
     if latex:
         return latex_table(header, rows, "l" + "c" * len(methods))
     return markdown(header, rows)
@@ -177,19 +185,12 @@ def return_table(report: dict[str, Any]) -> str:
     :param report: the result of :func:`analyse`
     """
     methods = report["methods"]
-    rows = []
-    for task in report["tasks"]:
-        cells = [task]
-        for method in methods:
-            entry = report["per_task"][task].get(method)
-            if entry is None:
-                cells.append("--")
-                continue
-            off, on = entry["offline_return"], entry["online_return"]
-            cells.append(
-                f"{estimate(off['mean'], off['ci'], one_decimal)} → {estimate(on['mean'], on['ci'], one_decimal)}"
-            )
-        rows.append(cells)
+
+    def cell(task: str, method: str, entry: dict[str, Any]) -> str:
+        off, on = entry["offline_return"], entry["online_return"]
+        return f"{estimate(off['mean'], off['ci'], one_decimal)} → {estimate(on['mean'], on['ci'], one_decimal)}"
+
+    rows = _task_by_method(report, cell)
     return markdown(["Task", *[method_header(m) for m in methods]], rows)
 
 
