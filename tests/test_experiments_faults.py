@@ -152,7 +152,7 @@ def test_a_killed_ray_worker_is_retried_from_its_last_checkpoint(ogbench_data_di
     pytest.importorskip("ray")
     from sb3_cfp.experiments import load_grid, run_grid
 
-    spec = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[0], algorithm_overrides={}, checkpoint_every=20)
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[0], algorithm_overrides={}, checkpoint_every=100)
     spec["overrides"].update(n_timesteps=400, learning_starts=0)
     spec["evaluation"] = {"episodes": 1, "every": 200}
     grid = load_grid(spec)
@@ -172,7 +172,7 @@ def test_a_killed_ray_worker_is_retried_from_its_last_checkpoint(ogbench_data_di
     assert [a["status"] for a in status["attempts"]] == ["interrupted", "done"]
     assert status["attempts"][0]["pid"] == killed[0] != status["attempts"][1]["pid"]
     resumed = status["attempts"][1]["resumed_from"]
-    assert resumed.startswith("2-online-") and int(resumed.split("-")[-1]) % 20 == 0
+    assert resumed.startswith("2-online-") and int(resumed.split("-")[-1]) % 100 == 0
     record = read_json(folder / "evaluations.json")
     assert record["resumed_from"] == [resumed] and record["status"] == "done"
     assert [e["online_steps"] for e in record["evaluations"] if e["phase"] == "online"] == [200, 400]

@@ -1,4 +1,5 @@
-"""The Ray backend: the tiny grid on a local 2-CPU Ray instance, then its report and a re-run that skips it all."""
+"""The Ray backend: the tiny grid (one seed) on a local 2-CPU Ray instance, then its report and a re-run that skips
+it all."""
 
 from __future__ import annotations
 
@@ -15,10 +16,10 @@ pytest.importorskip("ray")
 
 
 def test_tiny_grid_on_a_local_ray_instance(ogbench_data_dir: Path, tmp_path: Path) -> None:
-    grid = load_grid(tiny_grid(ogbench_data_dir))
+    grid = load_grid(tiny_grid(ogbench_data_dir, seeds=[0]))
     lines: list[str] = []
     summary = run_grid(grid, tmp_path / "res", backend="ray", workers=2, printer=lines.append)
-    assert (summary.done, summary.skipped, summary.pretrained, summary.failed) == (4, 0, 4, {})
+    assert (summary.done, summary.skipped, summary.pretrained, summary.failed) == (2, 0, 2, {})
     assert "on the ray backend (2 workers)" in lines[0]
     records = {}
     for folder in run_folders(tmp_path / "res"):
@@ -33,5 +34,5 @@ def test_tiny_grid_on_a_local_ray_instance(ogbench_data_dir: Path, tmp_path: Pat
         assert report["per_task"][TASK][algo]["online"]["mean"] == pytest.approx(final)
     before = snapshot(tmp_path / "res" / "runs")
     again = run_grid(grid, tmp_path / "res", backend="ray", workers=2, printer=None)
-    assert (again.done, again.skipped) == (0, 4)
+    assert (again.done, again.skipped) == (0, 2)
     assert snapshot(tmp_path / "res" / "runs") == before

@@ -20,7 +20,6 @@ from sb3_cfp.toy.experiment import (
     TensorData,
     draw_stream,
     params_digest,
-    results_to_json,
     run_seed,
     run_td_phase,
 )
@@ -311,21 +310,16 @@ def test_o2o_and_cfp_see_identical_minibatches_and_noise() -> None:
 
 def test_json_record_and_cli(tmp_path, monkeypatch) -> None:
     figures = record_saved_figures(monkeypatch)
-    result = run_seed(QUICK_CONFIG, seed=0)
-    record = results_to_json(QUICK_CONFIG, [result, result], seconds=1.0)
-    text = json.dumps(record, allow_nan=False)
-    loaded = json.loads(text)
-    for key in ("q_star", "q_pi_off", "q_pi_on"):
-        assert len(loaded[key]) == 63 and all(len(t) == 3 for t in loaded[key])
-    assert loaded["settings"]["batch_size"] == 256 and loaded["settings"]["gamma"] == 0.97
-    assert np.array(loaded["rmse"]["o2o"]).shape == (2, len(loaded["steps"]))
-    q_star = value_iteration(PAPER_MDP)
-    assert all(v == q_star[s, s_next] for s, s_next, v in loaded["q_star"])
-
     out = tmp_path / "toy"
     assert toy_main(["--seeds", "2", "--quick", "--out", str(out)]) == 0
     for name in ("toy_results.json", "rmse_curves.png", "q_heatmaps.png", "mdp_graph.png"):
         assert (out / name).stat().st_size > 0
     assert_readable(figures, 3)
-    cli = json.loads((out / "toy_results.json").read_text())
-    assert cli["settings"]["seeds"] == [0, 1] and len(cli["runs"]) == 2
+    loaded = json.loads((out / "toy_results.json").read_text())  # written without NaN (allow_nan=False)
+    assert loaded["settings"]["seeds"] == [0, 1] and len(loaded["runs"]) == 2
+    for key in ("q_star", "q_pi_off", "q_pi_on"):
+        assert len(loaded[key]) == 63 and all(len(t) == 3 for t in loaded[key])
+    assert loaded["settings"]["batch_size"] == QUICK_CONFIG.batch_size == 256 and loaded["settings"]["gamma"] == 0.97
+    assert np.array(loaded["rmse"]["o2o"]).shape == (2, len(loaded["steps"]))
+    q_star = value_iteration(PAPER_MDP)
+    assert all(v == q_star[s, s_next] for s, s_next, v in loaded["q_star"])
