@@ -20,7 +20,9 @@ for dir in "$R"/*/; do
     grid="$(basename "$records")"
     mkdir -p "$out/$name"
     if [ -f "$dir/plateau.md" ]; then
-      "$PY" -m sb3_cfp.experiments plateau "$records" --out "$out/$name" >/dev/null
+      mixed=()  # a committed plateau report that lists several data versions was made with --allow-mixed-data
+      grep -q '"data versions"' "$dir/plateau.json" && mixed=(--allow-mixed-data)
+      "$PY" -m sb3_cfp.experiments plateau "$records" --out "$out/$name" "${mixed[@]}" >/dev/null
     else
       "$PY" -m sb3_cfp.experiments report "$records" --out "$out/$name" >/dev/null
     fi

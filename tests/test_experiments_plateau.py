@@ -81,3 +81,48 @@ def test_the_plateau_intervals_are_the_reports() -> None:
     result = plateau_of(curves({s: [0.0, m, v] for s, (m, v) in enumerate(zip(middle, last))}, POINTS[:3]))
     assert [result["mean"][1], result["low"][1], result["high"][1]] == report_interval(middle)
     assert result["rise_last_third"] == report_interval(last - middle)  # the last point against the one at 2/3
+
+
+def _write_curve(root, key: str, algo: str, seed: int, sha: str | None, values: list[float]) -> None:
+    import json
+
+    folder = root / "pretrained" / key
+    folder.mkdir(parents=True)
+    points = [{"offline_updates": p, "success_rate": v, "episodes": 10} for p, v in zip(POINTS, values)]
+    (folder / "offline_curve.json").write_text(json.dumps({"points": points}))
+    status = {"pretrain_config": {"algo": algo, "env_id": "task", "seed": seed}}
+    if sha is not None:
+        status["data"] = [{"path": "data/task.npz", "bytes": 10, "sha256": sha}]
+    (folder / "pretrain.json").write_text(json.dumps(status))
+
+
+def test_curves_on_different_data_are_refused_unless_allowed_and_then_listed(tmp_path) -> None:
+    import json
+
+    from sb3_cfp.experiments.plateau import write_plateau_report
+    from sb3_cfp.experiments.report.records import MixedDataError
+
+    results = tmp_path / "res"
+    _write_curve(results, "a", "fql", 0, "a" * 64, [0.0, 0.1, 0.2, 0.2, 0.2, 0.2])
+    _write_curve(results, "b", "fql", 1, "b" * 64, [0.0, 0.2, 0.3, 0.3, 0.3, 0.3])
+    _write_curve(results, "c", "fql_cfp", 0, "a" * 64, [0.0, 0.0, 0.1, 0.1, 0.1, 0.1])
+    with pytest.raises(MixedDataError, match=r"task: data aaaaaaaaaaaa: fql seed 0, fql_cfp seed 0; data bbbb"):
+        write_plateau_report(results, tmp_path / "refused")
+    assert not (tmp_path / "refused").exists()
+    write_plateau_report(results, tmp_path / "out", allow_mixed_data=True)
+    text = (tmp_path / "out" / "plateau.md").read_text()
+    assert "the curves of task were trained on 2 versions of the data" in text
+    assert "bbbbbbbbbbbb: fql seed 1" in text
+    record = json.loads((tmp_path / "out" / "plateau.json").read_text())
+    assert record["data versions"] == {"task": {"a" * 12: ["fql seed 0", "fql_cfp seed 0"], "b" * 12: ["fql seed 1"]}}
+    assert record["task/fql"]["seeds"] == 2  # both versions' curves are in the analysis
+
+
+def test_curves_on_one_data_version_report_without_a_data_note(tmp_path) -> None:
+    from sb3_cfp.experiments.plateau import write_plateau_report
+
+    results = tmp_path / "res"
+    _write_curve(results, "a", "fql", 0, "a" * 64, [0.0, 0.1, 0.2, 0.2, 0.2, 0.2])
+    _write_curve(results, "b", "fql", 1, "a" * 64, [0.0, 0.2, 0.3, 0.3, 0.3, 0.3])
+    write_plateau_report(results, tmp_path / "out")
+    assert "versions of the data" not in (tmp_path / "out" / "plateau.md").read_text()

@@ -117,10 +117,15 @@ COMMITTED = REPO / "docs" / "results"
 
 
 def test_committed_records_without_data_still_report_byte_identically(tmp_path: Path) -> None:
-    from sb3_cfp.experiments.report import load_results, refuse_mixed_data
+    from sb3_cfp.experiments.report import MixedDataError, load_results, refuse_mixed_data
 
     for records in sorted(COMMITTED.glob("*/records/*")):
-        refuse_mixed_data(load_results(records))  # no data field anywhere: one (unrecorded) version per task
+        declared = records.parents[1] / "plateau.json"
+        if declared.is_file() and "data versions" in json.loads(declared.read_text()):
+            with pytest.raises(MixedDataError):  # the report lists its data versions, and they are really several
+                refuse_mixed_data(load_results(records))
+            continue
+        refuse_mixed_data(load_results(records))  # one version per task (unrecorded in the older records)
     write_report(COMMITTED / "cube" / "records" / "cpu_study_cube", tmp_path / "cube")
     for name in ("report.md", "per_task.tex", "aggregates.tex"):
         assert (tmp_path / "cube" / name).read_bytes() == (COMMITTED / "cube" / name).read_bytes(), name

@@ -7,7 +7,7 @@ Usage::
     python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--n-bootstrap N] [--seed S] [--allow-mixed-data]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
-    python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR    # offline curves (evaluation.offline_every)
+    python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR [--allow-mixed-data]    # offline curves
     python -m sb3_cfp.experiments overview SPEC.yml --out DIR       # one table and figure over several studies
 
 ``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
@@ -91,6 +91,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     plateau.add_argument("results", help="results directory")
     plateau.add_argument("--out", required=True, help="report directory (plateau.md, plateau.json, offline_curves.png)")
+    plateau.add_argument(
+        "--allow-mixed-data",
+        action="store_true",
+        help="report curves of one task although their data files differ (by SHA-256); the report lists the versions",
+    )
     overview = command("overview", "one table and one figure over the reports and controls a spec file names")
     overview.add_argument("spec", help="overview spec (YAML: title, studies with report and control)")
     overview.add_argument("--out", required=True, help="output directory (overview.md, overview.json, overview.png)")
@@ -165,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "plateau":
             from sb3_cfp.experiments.plateau import write_plateau_report
 
-            analysis = write_plateau_report(args.results, args.out)
+            analysis = write_plateau_report(args.results, args.out, allow_mixed_data=args.allow_mixed_data)
             print(f"offline curves of {len(analysis)} (task, method) pairs written to {args.out}")
             return 0
         if args.command == "overview":

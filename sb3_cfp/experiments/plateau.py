@@ -12,6 +12,9 @@ have the whole curve:
 
 With fewer than 3 seeds no interval is computed and the table says so: the rule needs at least 3.
 
+Curves of one task trained on different data (the files' SHA-256, as the runs record them) are refused, as the
+report refuses them, unless ``allow_mixed_data``; then the report lists which seeds saw which version.
+
 ``python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR`` writes ``plateau.md``, ``plateau.json`` and
 ``offline_curves.png``.
 """
@@ -33,15 +36,28 @@ MIN_SEEDS = 3
 """Seeds the plateau rule needs (fewer: the table gives the curve without a verdict)."""
 
 
-def _curve_sources(root: Path) -> list[tuple[Path, dict[str, Any]]]:
-    """``(offline_curve.json, the config it belongs to)`` of every curve: a shared offline phase's
-    (``pretrained/<key>/``, described by its ``pretrain.json``) and a run's own (beside its ``config.json``)."""
+def _curve_sources(root: Path) -> list[tuple[Path, dict[str, Any], str]]:
+    """``(offline_curve.json, the config it belongs to, its data version)`` of every curve: a shared offline
+    phase's (``pretrained/<key>/``, described by its ``pretrain.json``) and a run's own (beside its ``config.json``;
+    its data are in its ``evaluations.json`` once it has one)."""
     sources = []
     for path in sorted((root / "pretrained").glob("*/offline_curve.json")):
-        sources.append((path, json.loads((path.parent / "pretrain.json").read_text())["pretrain_config"]))
+        status = json.loads((path.parent / "pretrain.json").read_text())
+        sources.append((path, status["pretrain_config"], data_version(status.get("data"))))
     for path in sorted((root / "runs").rglob("offline_curve.json")):
-        sources.append((path, json.loads((path.parent / "config.json").read_text())["config"]))
+        record = path.parent / "evaluations.json"
+        files = json.loads(record.read_text()).get("data") if record.is_file() else None
+        sources.append((path, json.loads((path.parent / "config.json").read_text())["config"], data_version(files)))
     return sources
+
+
+def data_version(files: list[dict[str, Any]] | None) -> str:
+    """A short name of the data a curve was trained on: the first 12 hex digits of each file's SHA-256 ("" when the
+    record predates data records).
+
+    :param files: the ``data`` field of a pretraining or run record (``path``, ``bytes``, ``sha256`` per file)
+    """
+    return ", ".join(str(f["sha256"])[:12] for f in files or [])
 
 
 def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
@@ -51,13 +67,13 @@ def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
 
     :param results_dir: a results directory of ``experiments run``
     :return: columns ``algo``, ``paradigm``, ``env_id``, ``seed``, ``offline_updates``, ``success_rate``,
-        ``episodes``, ``source`` (the curve's folder, relative to ``results_dir``)
+        ``episodes``, ``source`` (the curve's folder, relative to ``results_dir``), ``data`` (:func:`data_version`)
     """
     from sb3_cfp import registry
 
     root = Path(results_dir)
     rows: list[dict[str, Any]] = []
-    for path, config in _curve_sources(root):
+    for path, config, data in _curve_sources(root):
         paradigm = registry.algorithm_class(config["algo"]).paradigm
         for point in json.loads(path.read_text())["points"]:
             rows.append(
@@ -70,9 +86,10 @@ def load_offline_curves(results_dir: str | Path) -> pd.DataFrame:
                     "success_rate": float(point["success_rate"]),
                     "episodes": int(point["episodes"]),
                     "source": str(path.parent.relative_to(root)),
+                    "data": data,
                 }
             )
-    columns = ["algo", "paradigm", "env_id", "seed", "offline_updates", "success_rate", "episodes", "source"]
+    columns = ["algo", "paradigm", "env_id", "seed", "offline_updates", "success_rate", "episodes", "source", "data"]
     return pd.DataFrame(rows, columns=columns)
 
 
@@ -120,6 +137,38 @@ def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
     result["rise_last_third"] = list(paired_rise_interval(values[:, -1], values[:, third]))
     result["plateaued"] = result["plateau"] is not None and result["plateau"] <= 2 * budget / 3
     return result
+
+
+def data_versions(curves: pd.DataFrame) -> dict[str, dict[str, list[str]]]:
+    """Per task, which curves (``"<algo> seed <s>"``) were trained on which data version (:func:`data_version`).
+
+    :param curves: :func:`load_offline_curves`'s table
+    """
+    versions: dict[str, dict[str, list[str]]] = {}
+    for (env_id, data, algo, seed), _ in curves.groupby(["env_id", "data", "algo", "seed"], sort=True):
+        versions.setdefault(env_id, {}).setdefault(data, []).append(f"{algo} seed {seed}")
+    return versions
+
+
+def check_one_data_version(curves: pd.DataFrame, name: str) -> None:
+    """Refuse curves of one task trained on different data.
+
+    :param curves: :func:`load_offline_curves`'s table
+    :param name: the results directory, for the message
+    :raises MixedDataError: naming the task and the curves of each version
+    """
+    from sb3_cfp.experiments.report.records import MixedDataError
+
+    problems = [
+        f"{task}: " + "; ".join(f"data {version or '(unrecorded)'}: {', '.join(who)}" for version, who in found.items())
+        for task, found in data_versions(curves).items()
+        if len(found) > 1
+    ]
+    if problems:
+        raise MixedDataError(
+            f"{name}: offline curves trained on different data would be reported together: {' | '.join(problems)}. "
+            "Rerun them on one version, or pass --allow-mixed-data (allow_mixed_data=True) to report them anyway"
+        )
 
 
 def analyse_plateaus(curves: pd.DataFrame) -> dict[str, dict[str, Any]]:
@@ -200,16 +249,24 @@ def plot_offline_curves(curves: pd.DataFrame, analysis: dict[str, dict[str, Any]
     plt.close(fig)
 
 
-def write_plateau_report(results_dir: str | Path, out: str | Path) -> dict[str, dict[str, Any]]:
+def write_plateau_report(
+    results_dir: str | Path, out: str | Path, allow_mixed_data: bool = False
+) -> dict[str, dict[str, Any]]:
     """Write ``plateau.md``, ``plateau.json`` and ``offline_curves.png`` for a results directory.
 
     :param results_dir: a results directory whose grid sets ``evaluation.offline_every``
     :param out: the report directory (created)
+    :param allow_mixed_data: report curves of one task trained on different data side by side (the report then
+        lists the versions, and ``plateau.json`` holds them under ``"data versions"``)
     :raises ValueError: when the directory holds no offline curve
+    :raises MixedDataError: for curves of one task on different data, unless ``allow_mixed_data``
     """
     curves = load_offline_curves(results_dir)
     if curves.empty:
         raise ValueError(f"{results_dir} holds no offline curve (a grid records one with evaluation.offline_every)")
+    if not allow_mixed_data:
+        check_one_data_version(curves, str(results_dir))
+    mixed = {task: found for task, found in data_versions(curves).items() if len(found) > 1}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     analysis = analyse_plateaus(curves)
@@ -219,7 +276,14 @@ def write_plateau_report(results_dir: str | Path, out: str | Path) -> dict[str, 
         f"lies in the first two thirds of the budget. Needs at least {MIN_SEEDS} seeds.\n"
     )
     title = f"# Offline learning curves and plateaus: {Path(results_dir).name}\n\n"
-    (out / "plateau.md").write_text(title + plateau_markdown(analysis) + "\n" + rule)
-    (out / "plateau.json").write_text(json.dumps(analysis, indent=1) + "\n")
+    notes = "".join(
+        f"\nData: the curves of {task} were trained on {len(found)} versions of the data (SHA-256 of the files): "
+        + "; ".join(f"{version or '(unrecorded)'}: {', '.join(who)}" for version, who in found.items())
+        + ".\n"
+        for task, found in mixed.items()
+    )
+    (out / "plateau.md").write_text(title + plateau_markdown(analysis) + "\n" + rule + notes)
+    record = {**analysis, "data versions": mixed} if mixed else analysis
+    (out / "plateau.json").write_text(json.dumps(record, indent=1) + "\n")
     plot_offline_curves(curves, analysis, out / "offline_curves.png")
     return analysis
