@@ -105,6 +105,13 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "sb3_cfp" / "zoo_configs"
 
 
+def offline_batch(model: Any, n: int = 16) -> Any:
+    """``n`` offline samples of ``model``'s dataset (numpy seeded 0 first: the same batch every time)."""
+    model.ensure_offline_data()
+    np.random.seed(0)
+    return model.replay_buffer.sample(n, source="offline")
+
+
 def read_zoo_yaml(algo: str) -> dict[str, Any]:
     """``zoo_configs/<algo>.yml`` as RL Zoo reads it."""
     with open(CONFIG_DIR / f"{algo}.yml") as f:

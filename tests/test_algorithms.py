@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import torch as th
-from helpers import PointEnv, make_model
+from helpers import PointEnv, make_model, offline_batch
 
 from sb3_cfp import ALGORITHMS
 from sb3_cfp.common.buffers import ChunkSamples
@@ -30,16 +30,10 @@ def _td_loss(model, batch: ChunkSamples, noise: StepNoise) -> tuple[th.Tensor, d
     return td_loss(model.policy, batch, model.gamma**model.horizon, model.q_agg, noise.target)
 
 
-def _batch(model, n: int = 16) -> ChunkSamples:
-    model.ensure_offline_data()
-    np.random.seed(0)
-    return model.replay_buffer.sample(n, source="offline")
-
-
 @pytest.mark.parametrize("key", Q_BACKPROP_KEYS)
 def test_actor_loss_sends_no_gradient_to_critic(key: str) -> None:
     model = make_model(key)
-    loss, info = model._actor_loss(_batch(model), draw_noise(model.policy, 16, critic=True), q_loss=True)
+    loss, info = model._actor_loss(offline_batch(model), draw_noise(model.policy, 16, critic=True), q_loss=True)
     loss.backward()
     assert "q_loss" in info
     assert all(p.grad is None for p in model.policy.critic.parameters())
@@ -50,7 +44,7 @@ def test_actor_loss_sends_no_gradient_to_critic(key: str) -> None:
 def test_distillation_target_is_gradient_free(key: str) -> None:
     """With the Q-loss off, the BC flow's gradient is exactly the gradient of L_Flow alone."""
     model = make_model(key)
-    batch = _batch(model)
+    batch = offline_batch(model)
     flow = model.policy.actor_bc_flow
     noise = draw_noise(model.policy, 16, critic=False)
     loss, _ = model._actor_loss(batch, noise, q_loss=False)
@@ -73,7 +67,7 @@ def test_polyak_uses_pre_update_critic_and_both_losses_share_parameters(key: str
         for p in policy.critic.parameters():
             p.add_(0.05)  # make critic and target differ
     old_critic, old_target = _params(policy.critic), _params(policy.critic_target)
-    model._gradient_step(_batch(model), critic=True, q_loss=True)
+    model._gradient_step(offline_batch(model), critic=True, q_loss=True)
     new_target = _params(policy.critic_target)
     for k in old_target:
         th.testing.assert_close(new_target[k], 0.1 * old_critic[k] + 0.9 * old_target[k])
@@ -173,7 +167,7 @@ def test_warmup_samples_offline_data_only_and_ablation_switch(key: str) -> None:
 
 def test_nstep_q_gradient_reaches_flow_but_not_in_qc() -> None:
     nstep = make_model("qcfql_nstep")
-    batch = _batch(nstep)
+    batch = offline_batch(nstep)
     flow = list(nstep.policy.actor_bc_flow.parameters())
     noise = draw_noise(nstep.policy, 16, critic=True)
     with_q = th.autograd.grad(nstep._actor_loss(batch, noise, q_loss=True)[0], flow)
@@ -181,7 +175,7 @@ def test_nstep_q_gradient_reaches_flow_but_not_in_qc() -> None:
     assert sum((a - b).abs().sum() for a, b in zip(with_q, without_q)) > 0
 
     qc = make_model("qc")
-    batch = _batch(qc)
+    batch = offline_batch(qc)
     noise = draw_noise(qc.policy, 16, critic=True)
     loss_a = qc._actor_loss(batch, noise, q_loss=True)[0]
     with th.no_grad():
@@ -211,7 +205,7 @@ def test_best_of_n_selects_with_online_critic_and_values_with_target() -> None:
     assert not th.equal(online_idx, target_idx)  # the test can tell the two critics apart
     th.testing.assert_close(chosen, candidates[th.arange(32), online_idx])
 
-    batch = _batch(model, 32)
+    batch = offline_batch(model, 32)
     step_noise = draw_noise(model.policy, 32, critic=True)
     a_next = policy.sample_chunks(batch.next_observations, noise=step_noise.target)
     expected = batch.rewards + model.gamma**model.horizon * batch.masks * policy.critic_target(

@@ -5,13 +5,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch as th
-from helpers import make_model
+from helpers import make_model, offline_batch
 
 from sb3_cfp.common import base
-from sb3_cfp.common.buffers import ChunkSamples
 from sb3_cfp.common.networks import CriticEnsemble
 from sb3_cfp.common.objective import (
     DivergenceError,
@@ -26,17 +24,11 @@ from sb3_cfp.common.objective import (
 FAMILIES = ["fql", "qc", "qcfql", "qcfql_nstep"]
 
 
-def _batch(model, n: int = 16) -> ChunkSamples:
-    model.ensure_offline_data()
-    np.random.seed(0)
-    return model.replay_buffer.sample(n, source="offline")
-
-
 @pytest.mark.parametrize("key", FAMILIES)
 def test_an_update_runs_no_loss_maths_in_the_base_class(key: str) -> None:
     """Of the base class, one update calls only the update step and the sum of the losses."""
     model = make_model(key)
-    batch = _batch(model)
+    batch = offline_batch(model)
     called: set[str] = set()
     base_file = str(Path(base.__file__).resolve())
 
@@ -83,7 +75,7 @@ def test_q_term_reaches_the_actor_through_the_action_only(normalize: bool) -> No
 
 def test_total_loss_adds_the_td_loss_only_when_the_critic_trains() -> None:
     model = make_model("qcfql")
-    batch = _batch(model)
+    batch = offline_batch(model)
     noise = draw_noise(model.policy, 16, critic=True)
     actor_loss, actor_info = th.tensor(2.0), {"bc_flow_loss": th.tensor(1.5)}
     alone, alone_info = total_loss(actor_loss, actor_info)

@@ -23,6 +23,15 @@ from sb3_cfp.cli import DefaultsHelpFormatter, add_deprecated, plain_text
 from sb3_cfp.experiments.report import DEFAULT_REPS
 
 
+def mixed_data_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """Add ``--allow-mixed-data`` to a subcommand.
+
+    :param parser: the subcommand's parser
+    :param what: what it then reports anyway
+    """
+    parser.add_argument("--allow-mixed-data", action="store_true", help=f"report {what}")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sb3-cfp-experiments",
@@ -73,11 +82,7 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("results", help="results directory")
     report.add_argument("--out", required=True, help="report directory")
     bootstrap_options(report)
-    report.add_argument(
-        "--allow-mixed-data",
-        action="store_true",
-        help="report runs of one task although their data files differ (by SHA-256) or were not recorded",
-    )
+    mixed_data_option(report, "runs of one task although their data files differ (by SHA-256) or were not recorded")
     compare = command("compare", "set a number of grid A's runs against the same seeds of grid B (a control), paired")
     compare.add_argument("a", help="results directory A (e.g. the study)")
     compare.add_argument("b", help="results directory B (e.g. its control)")
@@ -91,11 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     plateau.add_argument("results", help="results directory")
     plateau.add_argument("--out", required=True, help="report directory (plateau.md, plateau.json, offline_curves.png)")
-    plateau.add_argument(
-        "--allow-mixed-data",
-        action="store_true",
-        help="report curves of one task although their data files differ (by SHA-256); the report lists the versions",
-    )
+    mixed_data_option(plateau, "curves of one task although their data files differ (by SHA-256); it lists them")
     overview = command("overview", "one table and one figure over the reports and controls a spec file names")
     overview.add_argument("spec", help="overview spec (YAML: title, studies with report and control)")
     overview.add_argument("--out", required=True, help="output directory (overview.md, overview.json, overview.png)")
