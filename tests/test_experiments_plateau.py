@@ -126,3 +126,10 @@ def test_curves_on_one_data_version_report_without_a_data_note(tmp_path) -> None
     _write_curve(results, "b", "fql", 1, "a" * 64, [0.0, 0.2, 0.3, 0.3, 0.3, 0.3])
     write_plateau_report(results, tmp_path / "out")
     assert "versions of the data" not in (tmp_path / "out" / "plateau.md").read_text()
+
+
+def test_a_curve_flat_at_zero_is_at_the_floor_not_plateaued() -> None:
+    # no later point is significantly higher, but only because success never leaves zero: no power, no plateau
+    result = plateau_of(curves({s: [0.0, 0.0, 0.0, 0.02 * (s == 0), 0.0, 0.0] for s in range(3)}, POINTS))
+    assert result["plateau"] == 5000 and result["at_floor"] is True and result["plateaued"] is False
+    assert "no: at the floor" in plateau_markdown({"task/fql": {"env_id": "task", "algo": "fql", **result}})

@@ -8,7 +8,9 @@ have the whole curve:
   every later point ``v`` the 95% percentile-bootstrap interval (over seeds, paired by seed) of
   ``success(v) - success(u)`` reaches 0 or lies below it;
 - the curve **has plateaued** within its budget when that ``u`` lies in the first two thirds of the budget, i.e. the
-  last third of the budget brought no significant rise.
+  last third of the budget brought no significant rise, **and** success at ``u`` is significantly above zero (its
+  interval's lower end is above 0). A curve that stays near zero has no significant rise for want of power, not
+  because training stopped helping; it gets the verdict "no: at the floor".
 
 With fewer than 3 seeds no interval is computed and the table says so: the rule needs at least 3.
 
@@ -112,7 +114,8 @@ def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
     :param curves: the rows of one ``(algo, env_id)`` of :func:`load_offline_curves`
     :return: ``seeds``, ``points`` (update counts), ``mean`` / ``low`` / ``high`` success per point (95% percentile
         bootstrap over seeds), ``plateau`` (update count, None below :data:`MIN_SEEDS`), ``plateaued`` (bool or
-        None), ``rise_last_third`` (mean, low, high of the last point minus the point at two thirds of the budget)
+        None), ``rise_last_third`` (mean, low, high of the last point minus the point at two thirds of the budget),
+        ``at_floor`` (success at the plateau point not significantly above zero; None without a plateau rule)
     """
     table = curves.pivot_table(index="seed", columns="offline_updates", values="success_rate")
     table = table.dropna(axis=0)  # seeds with the whole curve only
@@ -125,7 +128,7 @@ def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
         means.append(entry["mean"])
         lows.append(entry["ci"][0])
         highs.append(entry["ci"][1])
-    result.update(mean=means, low=lows, high=highs, plateau=None, plateaued=None, rise_last_third=None)
+    result.update(mean=means, low=lows, high=highs, plateau=None, plateaued=None, rise_last_third=None, at_floor=None)
     if len(table) < MIN_SEEDS or not points:
         return result
     for i, start in enumerate(points):
@@ -135,7 +138,9 @@ def plateau_of(curves: pd.DataFrame) -> dict[str, Any]:
     budget = points[-1]
     third = min(range(len(points)), key=lambda k: abs(points[k] - 2 * budget / 3))
     result["rise_last_third"] = list(paired_rise_interval(values[:, -1], values[:, third]))
-    result["plateaued"] = result["plateau"] is not None and result["plateau"] <= 2 * budget / 3
+    at = points.index(result["plateau"]) if result["plateau"] is not None else None
+    result["at_floor"] = at is not None and not lows[at] > 0.0
+    result["plateaued"] = at is not None and result["plateau"] <= 2 * budget / 3 and not result["at_floor"]
     return result
 
 
@@ -208,7 +213,7 @@ def plateau_markdown(analysis: dict[str, dict[str, Any]]) -> str:
             plateau = "none" if entry["plateau"] is None else f"{entry['plateau'] // 1000}k"
             mean, low, high = entry["rise_last_third"]
             rise = estimate(mean, (low, high), signed_pct)
-            verdict = "yes" if entry["plateaued"] else "no"
+            verdict = "yes" if entry["plateaued"] else "no: at the floor" if entry.get("at_floor") else "no"
         rows.append([entry["env_id"], entry["algo"], str(entry["seeds"]), curve, plateau, rise, verdict])
     return markdown(header, rows)
 
@@ -273,7 +278,8 @@ def write_plateau_report(
     rule = (
         f"Plateau: the first evaluated update count from which no later point is significantly higher (95% "
         f"percentile-bootstrap interval over seeds, paired by seed, of the rise reaches 0); plateaued: that point "
-        f"lies in the first two thirds of the budget. Needs at least {MIN_SEEDS} seeds.\n"
+        f"lies in the first two thirds of the budget and its success is significantly above zero (else: at the "
+        f"floor). Needs at least {MIN_SEEDS} seeds.\n"
     )
     title = f"# Offline learning curves and plateaus: {Path(results_dir).name}\n\n"
     notes = "".join(
