@@ -40,6 +40,8 @@ cmp_ cube_long cpu_study_cube_long cube_long_control cpu_study_cube_long_control
   cube_long_control/compare_with_long.md
 cmp_ cube_triple cpu_study_cube_triple cube_triple_control cpu_study_cube_triple_control online offline \
   cube_triple_control/compare_with_study.md
+cmp_ cube_qcfql cpu_study_cube_qcfql cube_qcfql_control cpu_study_cube_qcfql_control online offline \
+  cube_qcfql_control/compare_with_study.md
 # the overview reads the reports and comparisons: from the rebuilt ones
 cp "$R/overview.yml" "$out/overview.yml"
 "$PY" -m sb3_cfp.experiments overview "$out/overview.yml" --out "$out/overview" >/dev/null

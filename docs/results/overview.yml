@@ -12,6 +12,7 @@ studies:
     control: cube_triple_control/compare_with_study.json
   - label: Cube Double, QCFQL (5k offline)
     report: cube_qcfql
+    control: cube_qcfql_control/compare_with_study.json
   - label: Lift (10k offline)
     report: lift
     control: lift_control/compare_with_study.json
