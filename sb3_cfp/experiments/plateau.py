@@ -155,23 +155,36 @@ def data_versions(curves: pd.DataFrame) -> dict[str, dict[str, list[str]]]:
     return versions
 
 
-def check_one_data_version(curves: pd.DataFrame, name: str) -> None:
-    """Refuse curves of one task trained on different data.
+def mixed_data_versions(curves: pd.DataFrame) -> dict[str, dict[str, list[str]]]:
+    """:func:`data_versions` of the tasks whose curves were trained on more than one data version.
 
     :param curves: :func:`load_offline_curves`'s table
+    """
+    return {task: found for task, found in data_versions(curves).items() if len(found) > 1}
+
+
+def describe_versions(found: dict[str, list[str]], prefix: str = "") -> str:
+    """``"<prefix><version>: <curves>; ..."`` for one task's data versions (unrecorded data named so).
+
+    :param found: one task's entry of :func:`data_versions`
+    :param prefix: written before each version
+    """
+    return "; ".join(f"{prefix}{version or '(unrecorded)'}: {', '.join(who)}" for version, who in found.items())
+
+
+def check_one_data_version(mixed: dict[str, dict[str, list[str]]], name: str) -> None:
+    """Refuse curves of one task trained on different data.
+
+    :param mixed: :func:`mixed_data_versions` of the curves
     :param name: the results directory, for the message
     :raises MixedDataError: naming the task and the curves of each version
     """
     from sb3_cfp.experiments.report.records import MixedDataError
 
-    problems = [
-        f"{task}: " + "; ".join(f"data {version or '(unrecorded)'}: {', '.join(who)}" for version, who in found.items())
-        for task, found in data_versions(curves).items()
-        if len(found) > 1
-    ]
-    if problems:
+    if mixed:
+        problems = " | ".join(f"{task}: {describe_versions(found, 'data ')}" for task, found in mixed.items())
         raise MixedDataError(
-            f"{name}: offline curves trained on different data would be reported together: {' | '.join(problems)}. "
+            f"{name}: offline curves trained on different data would be reported together: {problems}. "
             "Rerun them on one version, or pass --allow-mixed-data (allow_mixed_data=True) to report them anyway"
         )
 
@@ -269,9 +282,9 @@ def write_plateau_report(
     curves = load_offline_curves(results_dir)
     if curves.empty:
         raise ValueError(f"{results_dir} holds no offline curve (a grid records one with evaluation.offline_every)")
+    mixed = mixed_data_versions(curves)
     if not allow_mixed_data:
-        check_one_data_version(curves, str(results_dir))
-    mixed = {task: found for task, found in data_versions(curves).items() if len(found) > 1}
+        check_one_data_version(mixed, str(results_dir))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     analysis = analyse_plateaus(curves)
@@ -284,8 +297,7 @@ def write_plateau_report(
     title = f"# Offline learning curves and plateaus: {Path(results_dir).name}\n\n"
     notes = "".join(
         f"\nData: the curves of {task} were trained on {len(found)} versions of the data (SHA-256 of the files): "
-        + "; ".join(f"{version or '(unrecorded)'}: {', '.join(who)}" for version, who in found.items())
-        + ".\n"
+        f"{describe_versions(found)}.\n"
         for task, found in mixed.items()
     )
     (out / "plateau.md").write_text(title + plateau_markdown(analysis) + "\n" + rule + notes)
