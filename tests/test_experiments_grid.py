@@ -191,7 +191,7 @@ def test_show_lists_runs_and_shared_offline_phases(tmp_path: Path, capsys) -> No
     (tmp_path / "g.yml").write_text(yaml.safe_dump(spec))
     assert main(["show", str(tmp_path / "g.yml")]) == 0
     out = capsys.readouterr().out
-    assert "4 runs: 1 algorithms x 1 envs x 2 (algorithm, setting) pairs x 2 seeds" in out
+    assert "4 runs: 2 (algorithm, setting) pairs of 1 algorithms x 1 envs x 2 seeds" in out
     assert "2 distinct offline phases" in out and out.count(": 2 runs") == 2
     (tmp_path / "bad.yml").write_text(yaml.safe_dump(grid(algorithms=["nope"])))
     assert main(["show", str(tmp_path / "bad.yml")]) == 2

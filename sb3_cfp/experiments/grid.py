@@ -816,7 +816,8 @@ def describe_runs(runs: Sequence[RunConfig]) -> str:
     :param runs: runs of a grid
     """
     count = lambda attr: len({canonical_json(getattr(r, attr)) for r in runs})  # noqa: E731
+    pairs = len({(r.algo, r.setting_label) for r in runs})
     return (
-        f"{len(runs)} runs: {count('algo')} algorithms x {count('env_id')} envs x "
-        f"{len({(r.algo, r.setting_label) for r in runs})} (algorithm, setting) pairs x {count('seed')} seeds"
+        f"{len(runs)} runs: {pairs} (algorithm, setting) pairs of {count('algo')} algorithms x "
+        f"{count('env_id')} envs x {count('seed')} seeds"
     )
