@@ -107,6 +107,26 @@ def test_offline_chunks_match_brute_force(horizon: int) -> None:
 
 
 @pytest.mark.parametrize("horizon", [1, 3])
+def test_offline_chunk_tables_follow_the_data(horizon: int) -> None:
+    """The per-chunk statistics computed once at the first offline batch equal those of each batch's own rows, and a
+    new prefill (the next shard) replaces them."""
+    buffer = _buffer(horizon)
+    for seed, lengths in ((0, [4, 1, 7]), (1, [2, 9, 3, 5])):
+        data = _episodes_dataset(lengths, seed=seed)
+        buffer.prefill(data)
+        starts = np.arange(len(data))
+        rows = np.minimum(starts[:, None] + np.arange(horizon), len(data) - 1)
+        sums, masks, valid = chunk_statistics(
+            data.rewards[rows], data.masks[rows], buffer.offline_terminals[rows], GAMMA
+        )
+        _, _, next_obs, got_sums, got_masks, got_valid = buffer._offline_chunks(starts)
+        np.testing.assert_array_equal(got_sums, sums[:, -1])
+        np.testing.assert_array_equal(got_masks, masks[:, -1])
+        np.testing.assert_array_equal(got_valid, valid)
+        np.testing.assert_array_equal(next_obs, data.next_observations[rows[:, -1]])
+
+
+@pytest.mark.parametrize("horizon", [1, 3])
 def test_online_ring_two_envs_with_wraparound(horizon: int) -> None:
     rng = np.random.default_rng(1)
     size_rows = 7

@@ -136,6 +136,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         self.rng = np.random.default_rng()
         self.device_rng: th.Generator | None = th.Generator(device=self.device) if self.offline_on_device else None
         self._device_chunks: tuple[th.Tensor, ...] | None = None
+        self._chunk_tables: tuple[np.ndarray, ...] | None = None
         obs_dim = int(np.prod(self.obs_shape))
         self.offline_observations = np.zeros((0, obs_dim), dtype=np.float32)
         self.clear_offline()
@@ -241,7 +242,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         if self.offline_size and self.offline_terminals[-1] != 1.0:
             self.offline_terminals = self.offline_terminals.copy()
             self.offline_terminals[-1] = 1.0
-        self._device_chunks = None
+        self._device_chunks = self._chunk_tables = None
 
     def clear_offline(self) -> None:
         """Drop the offline data (e.g. before loading the next shard of a sharded dataset)."""
@@ -251,7 +252,7 @@ class ChunkReplayBuffer(ReplayBuffer):
         self.offline_actions = np.zeros((0, act_dim), dtype=np.float32)
         for field in ("offline_rewards", "offline_terminals", "offline_masks"):
             setattr(self, field, np.zeros((0,), dtype=np.float32))
-        self._device_chunks = None
+        self._device_chunks = self._chunk_tables = None
 
     def online_masks(self, rows: Any = slice(None), envs: Any = slice(None)) -> np.ndarray:
         """Bootstrap masks of the online ring: 0 on true terminations, 1 otherwise (truncation bootstraps).
@@ -291,7 +292,8 @@ class ChunkReplayBuffer(ReplayBuffer):
             starts = self.rng.integers(0, self.online_rows() * self.n_envs, size=num_online)
             parts.append(self._online_chunks(starts // self.n_envs, starts % self.n_envs))
         arrays = parts[0] if len(parts) == 1 else tuple(np.concatenate(x, axis=0) for x in zip(*parts))
-        return ChunkSamples(*(self.to_torch(a) for a in arrays))
+        # as_tensor: every array here is a fresh gather, so on a CPU the batch can share its memory (no copy)
+        return ChunkSamples(*(th.as_tensor(a, device=self.device) for a in arrays))
 
     def _split_batch(self, batch_size: int, source: str) -> tuple[int, int]:
         n_off, n_on = self.offline_size, self.online_rows() * self.n_envs
@@ -330,19 +332,29 @@ class ChunkReplayBuffer(ReplayBuffer):
             valid[starts],
         )
 
-    def _build_device_chunks(self, block: int = 65_536) -> tuple[th.Tensor, ...]:
-        """Every offline chunk's statistics, computed once with :func:`chunk_statistics`, as device tensors."""
-        n, h = self.offline_size, self.horizon
-        reward_sums, masks = np.empty(n, np.float32), np.empty(n, np.float32)
-        valid = np.empty((n, h), np.float32)
-        for low in range(0, n, block):
-            starts = np.arange(low, min(low + block, n))
-            rows = np.minimum(starts[:, None] + np.arange(h), n - 1)
-            r, m, v = chunk_statistics(
-                self.offline_rewards[rows], self.offline_masks[rows], self.offline_terminals[rows], self.gamma
-            )
-            reward_sums[starts], masks[starts], valid[starts] = r[:, -1], m[:, -1], v
-        last_rows = np.minimum(np.arange(n) + h - 1, n - 1)
+    def _offline_chunk_tables(self, block: int = 65_536) -> tuple[np.ndarray, ...]:
+        """Every offline chunk's last row and statistics, computed once with :func:`chunk_statistics` (row by row
+        the same numbers as computing them per batch), so that an offline batch is gathers only.
+
+        :return: ``(last_rows, discounted_reward_sums, cumulative_masks, valid)``: (n,), (n,), (n,), (n, h)
+        """
+        if self._chunk_tables is None:
+            n, h = self.offline_size, self.horizon
+            reward_sums, masks = np.empty(n, np.float32), np.empty(n, np.float32)
+            valid = np.empty((n, h), np.float32)
+            for low in range(0, n, block):
+                starts = np.arange(low, min(low + block, n))
+                rows = np.minimum(starts[:, None] + np.arange(h), n - 1)
+                r, m, v = chunk_statistics(
+                    self.offline_rewards[rows], self.offline_masks[rows], self.offline_terminals[rows], self.gamma
+                )
+                reward_sums[starts], masks[starts], valid[starts] = r[:, -1], m[:, -1], v
+            self._chunk_tables = (np.minimum(np.arange(n) + h - 1, n - 1), reward_sums, masks, valid)
+        return self._chunk_tables
+
+    def _build_device_chunks(self) -> tuple[th.Tensor, ...]:
+        """Every offline chunk's observations and statistics (:meth:`_offline_chunk_tables`) as device tensors."""
+        last_rows, reward_sums, masks, valid = self._offline_chunk_tables()
         arrays = (
             self.offline_observations,
             self.offline_actions,
@@ -355,7 +367,7 @@ class ChunkReplayBuffer(ReplayBuffer):
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_device_chunks"] = None  # derived from the offline arrays; rebuilt on demand
+        state["_device_chunks"] = state["_chunk_tables"] = None  # derived from the offline arrays; rebuilt on demand
         generator = state.pop("device_rng", None)
         state["_device_rng_state"] = None if generator is None else generator.get_state()
         return state
@@ -363,6 +375,7 @@ class ChunkReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         generator_state = state.pop("_device_rng_state", None)
         self.__dict__.update(state)
+        self._chunk_tables = None  # absent from buffers pickled before the tables existed
         self.device_rng = None
         if getattr(self, "offline_on_device", False):
             self.device_rng = th.Generator(device=self.device)
@@ -370,14 +383,15 @@ class ChunkReplayBuffer(ReplayBuffer):
                 self.device_rng.set_state(generator_state)
 
     def _offline_chunks(self, starts: np.ndarray) -> tuple[np.ndarray, ...]:
+        last_rows, reward_sums, masks, valid = self._offline_chunk_tables()
         rows = np.minimum(starts[:, None] + np.arange(self.horizon), self.offline_size - 1)
-        return self._assemble(
+        return (
             self.offline_observations[starts],
             self.offline_actions[rows],
-            self.offline_next_observations[rows[:, -1]],
-            self.offline_rewards[rows],
-            self.offline_masks[rows],
-            self.offline_terminals[rows],
+            self.offline_next_observations[last_rows[starts]],
+            reward_sums[starts],
+            masks[starts],
+            valid[starts],
         )
 
     def _online_chunks(self, start_rows: np.ndarray, env_ids: np.ndarray) -> tuple[np.ndarray, ...]:
