@@ -311,6 +311,41 @@ def test_a_grid_starts_from_the_pretrained_models_of_another(ogbench_data_dir: P
     assert not (tmp_path / "o" / "runs").exists()  # nothing ran
 
 
+def test_a_longer_offline_phase_continues_a_shorter_one(ogbench_data_dir: Path, tmp_path: Path) -> None:
+    """The equal-updates control from a study's pretrained models: a grid whose offline phase is longer copies the
+    shorter finished phase of the same settings (--pretrained-from) and continues it, bit for bit the phase it runs
+    alone; its offline curve keeps the shorter phase's points and its compute counts both parts."""
+    first = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[3], algorithm_overrides={})
+    first["evaluation"]["offline_every"] = 3
+    run_grid(load_grid(first), tmp_path / "first", backend="serial", printer=None)
+    [source] = (tmp_path / "first" / "pretrained").iterdir()
+    control = {**first, "name": "control", "overrides": {**first["overrides"], "offline_steps": 9, "n_timesteps": 1}}
+    run_grid(
+        load_grid(control), tmp_path / "control", backend="serial", printer=None, pretrained_from=tmp_path / "first"
+    )
+    run_grid(load_grid(control), tmp_path / "alone", backend="serial", printer=None)
+    [continued] = [p for p in (tmp_path / "control" / "pretrained").iterdir() if p.name != source.name]
+    [own] = (tmp_path / "alone" / "pretrained").iterdir()
+    assert continued.name == own.name
+    info = read_json(continued / "pretrain.json")
+    assert info["continued_from"]["pretrain_key"] == source.name and info["continued_from"]["offline_updates"] == 6
+    assert "continued_from" not in read_json(own / "pretrain.json")
+    assert same_state(policy_state(continued / "model.zip"), policy_state(own / "model.zip"))
+    points = [read_json(folder / "offline_curve.json")["points"] for folder in (continued, own)]
+    assert [p["offline_updates"] for p in points[0]] == [3, 6, 9]
+    assert [p["returns"] for p in points[0]] == [p["returns"] for p in points[1]]
+    compute = read_json(continued / "compute.json")["offline"]
+    assert compute["updates"] == 9 and compute["wall_s"] > info["continued_from"]["offline_wall_s"] > 0
+    # the control's runs start from the continued phase
+    [record] = [read_json(f / "evaluations.json") for f in run_folders(tmp_path / "control")]
+    assert record["evaluations"][0]["offline_updates"] == 9
+    # the report counts the 3 updates run here; the 6 of the first grid are listed apart, not counted twice
+    [compute] = write_report(tmp_path / "control", tmp_path / "report", reps=50)["compute"]["methods"].values()
+    assert (compute["offline_phases"], compute["offline_updates"], compute["imported_offline_updates"]) == (1, 3, 6)
+    assert compute["continued_offline_phases"] == 1 and compute["imported_from"] == [first["name"]]
+    assert "and the earlier part of 1 continued here" in (tmp_path / "report" / "report.md").read_text()
+
+
 @pytest.mark.parametrize("reuse", [True, False])
 def test_an_offline_curve_evaluates_inside_the_offline_phase_without_changing_it(
     reuse: bool, ogbench_data_dir: Path, tmp_path: Path

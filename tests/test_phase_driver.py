@@ -209,3 +209,37 @@ def test_a_callback_that_stops_at_the_end_of_the_offline_phase_starts_no_warmup(
     model.learn(2, callback=_StopAtPhaseEnd())
     assert model.phase == "warmup" and model.offline_updates == 3 and not model.critic_reset_done
     assert model.num_timesteps == 0
+
+
+@pytest.mark.parametrize("key", ["fql", "qcfql_cfp"])
+def test_an_extended_offline_phase_is_the_longer_one(key: str, tmp_path: Path) -> None:
+    """A model saved at the end of its offline phase, loaded and extended, trains bit for bit as one built with the
+    larger budget (the equal-updates control that continues from a study's pretrained model)."""
+    longer = make_model(key, offline_steps=OFFLINE + 4)
+    longer.pretrain()
+    shorter = make_model(key, offline_steps=OFFLINE)
+    shorter.pretrain()
+    assert shorter.phase != "offline"
+    shorter.save(tmp_path / "model.zip")
+    extended = sb3_cfp.load(tmp_path / "model.zip", dataset=make_dataset(4)).extend_offline(OFFLINE + 4)
+    assert extended.phase == "offline" and extended.offline_steps == OFFLINE + 4
+    extended.pretrain()
+    _assert_same(extended, longer)
+    assert extended.offline_updates == OFFLINE + 4 and extended.phase == longer.phase
+
+
+def test_the_offline_phase_cannot_be_extended_once_what_follows_has_started() -> None:
+    model = make_model("fql_cfp", offline_steps=3, warmup_steps=2)
+    model.pretrain_bc()
+    with pytest.raises(ValueError, match="below the current budget of 3"):
+        model.extend_offline(2)
+    assert model.extend_offline(3).phase == "warmup"  # the same budget: nothing to continue
+    model.reset_critic_and_warmup(steps=1)
+    with pytest.raises(RuntimeError, match="the warm-up has started"):
+        model.extend_offline(5)
+    o2o = make_model("fql", offline_steps=3)
+    o2o.learn(2)
+    with pytest.raises(RuntimeError, match=r"the online phase has started \(2 env steps\)"):
+        o2o.extend_offline(5)
+    with pytest.raises(ValueError, match="constant learning rate"):
+        make_model("fql", offline_steps=3, learning_rate=lambda progress: 1e-3 * progress).extend_offline(5)

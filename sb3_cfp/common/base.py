@@ -403,6 +403,33 @@ class FlowOffPolicyAlgorithm(FlowPersistence, OffPolicyAlgorithm):
         self.run_phases(Phase.WARMUP, steps, callback, progress_bar)
         return self
 
+    def extend_offline(self: SelfFlowAlgorithm, offline_steps: int) -> SelfFlowAlgorithm:
+        """Raise the offline phase's budget to ``offline_steps`` updates in all, after it ended and before anything
+        after it ran: the next :meth:`pretrain` (or ``learn()``) continues the offline phase from where it stopped.
+
+        A model saved at the end of its offline phase and extended after :func:`sb3_cfp.load` (which puts back the
+        saved random state) trains as a model built with the larger budget does: this is how an equal-updates
+        control continues from a study's pretrained model instead of repeating its offline phase.
+
+        :param offline_steps: offline updates in all (at least the current ``offline_steps``)
+        :raises ValueError: for a smaller budget, or a learning-rate schedule (its progress depends on the budget,
+            so the continued phase would not be the longer one)
+        :raises RuntimeError: once the warm-up or the online phase has started
+        """
+        steps = check_count("offline_steps", offline_steps, 1)
+        if steps < self.offline_steps:
+            raise ValueError(f"offline_steps={steps} is below the current budget of {self.offline_steps} updates")
+        if callable(self.learning_rate):
+            raise ValueError(
+                "extend_offline needs a constant learning rate: a schedule's progress depends on the offline budget"
+            )
+        if self.num_timesteps > 0:
+            raise RuntimeError(f"the online phase has started ({self.num_timesteps} env steps)")
+        self.phase_state.reopen_offline()
+        self.offline_steps = steps
+        PhaseDriver(self).advance()  # an equal budget leaves the phase at once
+        return self
+
     def pretrain_bc(
         self: SelfFlowAlgorithm,
         steps: int | None = None,

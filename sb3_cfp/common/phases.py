@@ -122,6 +122,19 @@ class PhaseState:
         if self.phase is Phase.OFFLINE:
             self.phase = Phase.WARMUP
 
+    def reopen_offline(self) -> None:
+        """Make the offline phase current again after it ended, before anything after it ran (see
+        :meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm.extend_offline`).
+
+        :raises RuntimeError: once the warm-up has started (a fresh critic or a warm-up update)
+        """
+        if self.warmup_updates or self.critic_reset:
+            raise RuntimeError(
+                f"the warm-up has started ({self.warmup_updates} updates, fresh critic: {self.critic_reset}): the "
+                "offline phase cannot be extended any more"
+            )
+        self.phase = Phase.OFFLINE
+
     def advance(self, paradigm: str, offline_steps: int, warmup_steps: int) -> None:
         """Move on once a phase has run all its updates (the CFP warm-up also needs its fresh critic).
 

@@ -348,7 +348,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     from sb3_cfp.common.atomic import write_json
     from sb3_cfp.experiments.checkpoints import discard_checkpoints, latest_checkpoint, load_checkpoint, read_meta
     from sb3_cfp.experiments.grid import RunConfig
-    from sb3_cfp.experiments.store import StatusFile, has_pretrained_model
+    from sb3_cfp.experiments.store import StatusFile, has_pretrained_model, shorter_pretraining
 
     config = RunConfig.from_dict(job["config"])
     folder = Path(job["dir"])
@@ -373,14 +373,19 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         status.data["data"] = data
         env = make_env(config)
         records: dict[str, Any] = {"compute": {}}
+        shorter = None if checkpoint is not None else shorter_pretraining(folder.parent, config)
+        curve = offline_curve_for(config, folder)
         if checkpoint is not None:
             records = read_meta(checkpoint)["extra"]
             model = load_checkpoint(checkpoint, config.algo, env, seed=config.seed)
             status.note(resumed_from=checkpoint.name)
+        elif shorter is not None:
+            model, records = _continue_shorter(shorter, config, env, data, curve)
+            status.data["continued_from"] = records["continued_from"]
+            status.note(continued_from=shorter.name)
         else:
             model = build_model(config, env)
         _attach_csv_logger(model, folder, status.attempt)
-        curve = offline_curve_for(config, folder)
         run_phase(model, "offline", checkpoint_dir, config.checkpoint_every, records, curve)
         if curve is not None:
             curve.evaluator.close()
@@ -396,6 +401,39 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
     except BaseException as exc:
         status.fail(exc)
         raise
+
+
+def _continue_shorter(
+    shorter: Path, config: Any, env: Any, data: list[dict[str, Any]], curve: OfflineCurve | None
+) -> tuple[Any, dict[str, Any]]:
+    """The model and records of a finished shorter offline phase (:func:`~sb3_cfp.experiments.store.
+    shorter_pretraining`), extended to ``config``'s offline budget: its compute is counted in this phase's, and its
+    offline curve becomes the start of this one when both use the same protocol."""
+    from sb3_cfp.experiments.checkpoints import load_model
+    from sb3_cfp.experiments.store import IMPORTED_FILE, read_json
+
+    info = read_json(shorter / "pretrain.json")
+    check_same_data(info.get("data"), data, f"the shorter offline phase it continues ({shorter.name})")
+    model = load_model(shorter / "model.zip", config.algo, env, seed=config.seed)
+    done = int(model.offline_updates)
+    model.extend_offline(int(config.kwargs["offline_steps"]))
+    compute = read_json(shorter / "compute.json")
+    earlier_phase = {
+        "pretrain_key": shorter.name,
+        "offline_updates": done,
+        "offline_wall_s": compute.get("offline", {}).get("wall_s", 0.0),
+    }
+    if (shorter / IMPORTED_FILE).is_file():  # copied in with --pretrained-from
+        earlier_phase["from_grid"] = read_json(shorter / IMPORTED_FILE)["from_grid"]
+    compute.setdefault("offline", {})["continued_from"] = earlier_phase
+    records: dict[str, Any] = {"compute": compute, "continued_from": earlier_phase}
+    earlier = shorter / "offline_curve.json"
+    if curve is not None and earlier.is_file():
+        their = read_json(earlier)
+        protocol = (their.get("every"), their.get("episodes"), their.get("episode_seed"))
+        if protocol == (curve.every, curve.evaluator.episodes, curve.evaluator.seed):
+            records["offline_curve"] = list(their["points"])
+    return model, records
 
 
 # ---------------------------------------------------------------------------------------------------- one run

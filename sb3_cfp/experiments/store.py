@@ -134,6 +134,37 @@ def claim(root: str | Path, grid: Grid) -> Path:
     return folder
 
 
+def _without_offline_steps(pretrain_config: dict[str, Any]) -> tuple[dict[str, Any], Any]:
+    kwargs = dict(pretrain_config.get("kwargs", {}))
+    steps = kwargs.pop("offline_steps", None)
+    return {**pretrain_config, "kwargs": kwargs}, steps
+
+
+def shorter_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path | None:
+    """The finished offline phase that ``config``'s offline phase continues, if there is one: the ``pretrained/<key>``
+    folder under ``pretrained_root`` whose pretraining config equals ``config``'s but for fewer ``offline_steps``
+    (the longest such phase). Its model, saved at the end of its phase with the random state, continues as the longer
+    phase would (:meth:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm.extend_offline`), so an equal-updates control
+    starts from the study's pretrained model instead of repeating its offline updates.
+
+    :param pretrained_root: a results directory's ``pretrained/`` folder
+    :param config: a run of the pretraining to compute (its grid sets ``offline_steps``)
+    """
+    mine, steps = _without_offline_steps(config.pretrain_config())
+    root = Path(pretrained_root)
+    if not isinstance(steps, int) or not root.is_dir():
+        return None
+    best: tuple[int, Path] | None = None
+    for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        if not has_pretrained_model(folder, folder.name):
+            continue
+        theirs, their_steps = _without_offline_steps(read_json(folder / "pretrain.json").get("pretrain_config", {}))
+        if theirs == mine and isinstance(their_steps, int) and their_steps < steps:
+            if best is None or their_steps > best[0]:
+                best = (their_steps, folder)
+    return None if best is None else best[1]
+
+
 IMPORTED_FILE = "imported.json"
 """Written into a pretrained folder copied from another grid: ``{"from_grid": <that grid's name>}``."""
 
@@ -143,7 +174,9 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
 
     A pretraining key names its offline settings exactly (:meth:`RunConfig.pretrain_key`), so a finished
     ``source/pretrained/<key>`` with one of this grid's keys is the offline phase those runs would train; copying it
-    (not linking: each results directory stays self-contained) lets them start from it. Keys this grid already has
+    (not linking: each results directory stays self-contained) lets them start from it. For a key the source lacks,
+    the source's longest shorter offline phase of the same settings (:func:`shorter_pretraining`) is copied, and
+    this grid's pretraining continues it. Keys this grid already has
     are left alone; unfinished source folders are not copied. Each copy gets an ``imported.json`` naming the source
     grid, which the runs starting from it carry into their compute record (``compute.offline.from_grid``).
 
@@ -156,13 +189,18 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
     source = Path(source)
     if not (source / "grid.json").is_file():
         raise ResultsDirError(f"--pretrained-from {str(source)!r} is not a results directory (no grid.json there)")
-    keys = list(grid.pretrain_groups())
-    usable = [key for key in keys if has_pretrained_model(pretrain_dir(source, key), key)]
+    groups = grid.pretrain_groups()
+    usable = [key for key in groups if has_pretrained_model(pretrain_dir(source, key), key)]
+    # a key the source lacks may continue a shorter offline phase of the source (the equal-updates control)
+    for key, runs in groups.items():
+        shorter = None if key in usable else shorter_pretraining(Path(source) / "pretrained", runs[0])
+        if shorter is not None and shorter.name not in usable:
+            usable.append(shorter.name)
     if not usable:
         raise ResultsDirError(
             f"--pretrained-from {str(source)!r} holds no finished pretrained model with one of this grid's "
-            f"{len(keys)} pretraining keys: its offline settings differ (python -m sb3_cfp.experiments show lists "
-            "the keys)"
+            f"{len(groups)} pretraining keys, nor a shorter offline phase of one: its offline settings differ "
+            "(python -m sb3_cfp.experiments show lists the keys)"
         )
     origin = {"from_grid": str(read_json(source / "grid.json").get("name", source.name))}
     copied = []

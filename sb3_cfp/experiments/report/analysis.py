@@ -238,7 +238,8 @@ def _compute(results: Results, methods: Sequence[str]) -> dict[str, Any]:
     """Wall time and updates per method and per paradigm; a shared offline phase counts once in each total.
 
     Offline phases copied in from another grid (``run --pretrained-from``) are totalled apart, under
-    ``imported_offline_*``: that time was spent, and is reported, in the other grid.
+    ``imported_offline_*``: that time was spent, and is reported, in the other grid. So is the part of a phase that
+    continued a shorter one of another grid (``continued_offline_phases`` counts those phases).
     """
 
     def totals(runs: Sequence[RunRecord]) -> dict[str, Any]:
@@ -257,8 +258,16 @@ def _compute(results: Results, methods: Sequence[str]) -> dict[str, Any]:
                     imported_from.add(str(offline["from_grid"]))
                     out["imported_offline_phases"] += 1
                     prefix = "imported_"
-                out[f"{prefix}offline_wall_s"] += offline.get("wall_s", 0.0)
-                out[f"{prefix}offline_updates"] += offline.get("updates", 0)
+                wall, updates = offline.get("wall_s", 0.0), offline.get("updates", 0)
+                earlier = offline.get("continued_from") or {}
+                if not prefix and earlier.get("from_grid"):  # a shorter phase of another grid, continued here
+                    imported_from.add(str(earlier["from_grid"]))
+                    out["continued_offline_phases"] = out.get("continued_offline_phases", 0) + 1
+                    out["imported_offline_wall_s"] += earlier["offline_wall_s"]
+                    out["imported_offline_updates"] += earlier["offline_updates"]
+                    wall, updates = wall - earlier["offline_wall_s"], updates - earlier["offline_updates"]
+                out[f"{prefix}offline_wall_s"] += wall
+                out[f"{prefix}offline_updates"] += updates
             for phase in ("warmup", "online"):
                 out[f"{phase}_wall_s"] += compute.get(phase, {}).get("wall_s", 0.0)
                 out[f"{phase}_updates"] += compute.get(phase, {}).get("updates", 0)

@@ -69,6 +69,11 @@ def write_report(
     return report
 
 
+def _continued(compute: dict[str, Any]) -> str:
+    count = compute.get("continued_offline_phases")
+    return f" and the earlier part of {count} continued here" if count else ""
+
+
 def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
     boot = report["bootstrap"]
     lines = [
@@ -134,14 +139,19 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
     rows = [row(method_header(m), c) for m, c in compute["methods"].items()]
     rows += [row(f"all {p.upper()} runs", c) for p, c in compute["paradigms"].items()]
     lines += [markdown(header, rows)]
-    imported = [(m, c) for m, c in compute["methods"].items() if c.get("imported_offline_phases")]
+    imported = [
+        (m, c)
+        for m, c in compute["methods"].items()
+        if c.get("imported_offline_phases") or c.get("continued_offline_phases")
+    ]
     if imported:
         lines += [
             "Offline phases copied from another grid (`run --pretrained-from`) are not in the table (neither their "
-            "count nor their time): they were computed, and are reported, there.",
+            "count nor their time): they were computed, and are reported, there. Nor is the earlier part of a phase "
+            "that continued a shorter one of another grid (the table counts the updates run here).",
             "",
             *(
-                f"- {method_header(m)}: {c['imported_offline_phases']} offline phase(s) from "
+                f"- {method_header(m)}: {c['imported_offline_phases']} offline phase(s){_continued(c)} from "
                 f"{', '.join(f'`{g}`' for g in c['imported_from'])}, {c['imported_offline_wall_s']:.1f} s, "
                 f"{int(c['imported_offline_updates'])} updates"
                 for m, c in imported
