@@ -9,7 +9,9 @@ Two evaluators of the same policy on the same env id, timed in turn (round robin
 
 The two protocols draw the policy noise differently, so their episodes are not the same ones; the script reports
 both success rates, and whether the batched protocol gives bit-identical episodes for ``n_envs = 1`` and
-``--n-envs`` (it need not: a batched matmul rounds differently from the same rows one at a time). The policy is a
+``--n-envs`` (it need not: a batched matmul rounds differently from the same rows one at a time). It also times
+MuJoCo's physics step (``mujoco.mj_step``) inside one more evaluation of the default protocol (one env): its share of
+that evaluation is a floor that no change keeping the episodes identical can go below. The policy is a
 model of ``--algo`` after ``--offline-steps`` offline updates on the env's data (``--dataset-dir``), so the
 episodes have the lengths of a real policy. The CPU model and flags are recorded.
 
@@ -22,10 +24,12 @@ Usage (one pinned core)::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +62,29 @@ def sequential(model: Any, env: Any, episodes: int, seed: int) -> dict[str, Any]
             successes.append(int(episode_success(info)))
             lengths.append(length)
     return {"successes": successes, "lengths": lengths, "wall_s": time.perf_counter() - start}
+
+
+@contextlib.contextmanager
+def physics_timer() -> Iterator[dict[str, float]]:
+    """Time every ``mujoco.mj_step`` call made inside the block (the simulator's physics step)."""
+    import mujoco
+
+    spent = {"s": 0.0, "calls": 0}
+    step = mujoco.mj_step
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return step(*args, **kwargs)
+        finally:
+            spent["s"] += time.perf_counter() - start
+            spent["calls"] += 1
+
+    mujoco.mj_step = timed
+    try:
+        yield spent
+    finally:
+        mujoco.mj_step = step
 
 
 def main() -> None:
@@ -95,7 +122,8 @@ def main() -> None:
         times["sequential"].append(old["wall_s"])
         times["batched"].append(new["wall_s"])
         results = {"sequential": old, "batched": new}
-    single = evaluate_episodes(model.policy, [one_env], args.episodes, args.seed)
+    with physics_timer() as physics:  # after the timed rounds, so that the timer does not touch them
+        single = evaluate_episodes(model.policy, [one_env], args.episodes, args.seed)
     same = all(single[k] == results["batched"][k] for k in ("successes", "returns", "lengths"))
     median = {k: statistics.median(v) for k, v in times.items()}
     record = {
@@ -110,6 +138,14 @@ def main() -> None:
         "batched_over_sequential": median["batched"] / median["sequential"],
         "success_rate": {k: float(np.mean(v["successes"])) for k, v in results.items()},
         "batched_identical_for_1_and_n_envs": same,
+        # the evaluation of the protocol's default (one env): how much of it is MuJoCo's mj_step, which no change
+        # that keeps the episodes identical can remove
+        "physics": {
+            "mj_step_s": physics["s"],
+            "mj_step_calls": physics["calls"],
+            "evaluation_s": single["wall_s"],
+            "share": physics["s"] / single["wall_s"],
+        },
         "machine": machine_record(None),
     }
     print(json.dumps({k: v for k, v in record.items() if k != "machine"}, indent=1))
