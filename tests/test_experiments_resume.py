@@ -316,10 +316,11 @@ def test_a_longer_offline_phase_continues_a_shorter_one(ogbench_data_dir: Path, 
     shorter finished phase of the same settings (--pretrained-from) and continues it, bit for bit the phase it runs
     alone; its offline curve keeps the shorter phase's points and its compute counts both parts."""
     first = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[3], algorithm_overrides={})
-    first["evaluation"]["offline_every"] = 3
+    first["overrides"] = {**first["overrides"], "n_timesteps": 1, "env_kwargs": {"max_episode_steps": 10}}
+    first["evaluation"] = {"episodes": 1, "every": 1, "offline_every": 3}
     run_grid(load_grid(first), tmp_path / "first", backend="serial", printer=None)
     [source] = (tmp_path / "first" / "pretrained").iterdir()
-    control = {**first, "name": "control", "overrides": {**first["overrides"], "offline_steps": 9, "n_timesteps": 1}}
+    control = {**first, "name": "control", "overrides": {**first["overrides"], "offline_steps": 9}}
     run_grid(
         load_grid(control), tmp_path / "control", backend="serial", printer=None, pretrained_from=tmp_path / "first"
     )
