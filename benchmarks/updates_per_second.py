@@ -45,6 +45,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_cfp import registry
+from sb3_cfp.common.compiled_update import configure_compile_cache
 from sb3_cfp.common.precision import NATIVE_BF16_FLAGS, bf16_is_emulated, cpu_flags, read_cpuinfo
 from sb3_cfp.datasets import OfflineDataset
 
@@ -141,6 +142,7 @@ def benchmark(family: str, args: argparse.Namespace, dataset: OfflineDataset) ->
     """Paired round-robin windows over (mode, update type) for one family."""
     steps: dict[tuple[str, str], Any] = {}
     flops: dict[str, float] = {}
+    warmup_s: dict[str, dict[str, float]] = {}
     for mode in args.modes:
         for update, paradigm in (("o2o", "o2o"), ("cfp", "cfp")):
             model = build(family, paradigm, mode, args, dataset)
@@ -151,7 +153,8 @@ def benchmark(family: str, args: argparse.Namespace, dataset: OfflineDataset) ->
             for _ in range(args.warmup):  # compilation (when asked) and warm-up
                 step()
             synchronize(args.device)
-            print(f"  [{family} {mode} {update}] {args.warmup} warm-up updates: {time.perf_counter() - start:.1f} s")
+            warmup_s.setdefault(mode, {})[update] = time.perf_counter() - start
+            print(f"  [{family} {mode} {update}] {args.warmup} warm-up updates: {warmup_s[mode][update]:.1f} s")
             steps[(mode, update)] = step
     rates: dict[tuple[str, str], list[float]] = {key: [] for key in steps}
     for window in range(args.windows):
@@ -164,7 +167,8 @@ def benchmark(family: str, args: argparse.Namespace, dataset: OfflineDataset) ->
             synchronize(args.device)
             rates[key].append(count / (time.perf_counter() - start))
         print(f"  [{family}] window {window + 1}/{args.windows}")
-    result: dict[str, Any] = {"flops": flops, "modes": {}}
+    # the first warm-up update of a compiled mode includes its compilation (or the load from a warm cache)
+    result: dict[str, Any] = {"flops": flops, "warmup_s": warmup_s, "modes": {}}
     base = {u: statistics.median(rates[(args.modes[0], u)]) for u in ("o2o", "cfp")}
     for mode in args.modes:
         row: dict[str, Any] = {}
@@ -255,6 +259,8 @@ def main() -> None:
     if args.device.startswith("cuda"):
         th.backends.cuda.matmul.allow_tf32 = True
         th.backends.cudnn.allow_tf32 = True
+    cache = configure_compile_cache()
+    cache_entries = sum(1 for path in cache.rglob("*") if path.is_file())
     dataset = synthetic_dataset(20_000, args.obs_dim, args.action_dim)
     results = {family: benchmark(family, args, dataset) for family in args.algos}
     emulated = machine["bf16_emulated"]
@@ -268,6 +274,8 @@ def main() -> None:
             "torch": th.__version__,
             "torch_threads": th.get_num_threads(),
             "load_average_at_end": os.getloadavg(),
+            # a warm cache (files in Inductor's cache directory before the run) makes compilation a load
+            "compile_cache": {"warm_at_start": cache_entries > 0, "files_at_start": cache_entries},
             "args": {k: str(v) for k, v in vars(args).items()},
             "results": results,
         }

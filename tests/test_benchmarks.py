@@ -22,6 +22,8 @@ def test_updates_per_second_writes_rates_ratio_flops_and_machine(tmp_path: Path)
     machine = record["machine"]
     assert {"cpu_model", "torch_cpu_capability", "hardware_bf16_flags", "bf16_emulated"} <= set(machine)
     assert record["torch_threads"] == 1
+    assert set(record["compile_cache"]) == {"warm_at_start", "files_at_start"}
+    assert record["results"]["fql"]["warmup_s"]["fp32"]["o2o"] > 0
     row = record["results"]["fql"]["modes"]["fp32"]
     assert len(row["o2o"]["windows"]) == 2 and row["o2o"]["median"] > 0 and row["cfp"]["median"] > 0
     assert row["cfp_over_o2o_cost"] == row["o2o"]["median"] / row["cfp"]["median"]
