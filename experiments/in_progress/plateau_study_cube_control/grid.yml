@@ -1,0 +1,42 @@
+name: plateau_study_cube_control
+algorithms:
+- fql
+- fql_cfp
+- qcfql
+- qcfql_cfp
+envs:
+- cube-double-play-singletask-task1-v0
+seeds: 5
+budget:
+  width: 0.25
+  depth: 2
+overrides:
+  dataset_kwargs:
+    dataset_dir: data/ogbench_demos/cube-double-task1
+  env_kwargs:
+    max_episode_steps: 200
+  n_timesteps: 1
+  batch_size: 128
+  learning_starts: 0
+  phase_log_interval: 5000
+  compile_update: true
+algorithm_overrides:
+  fql:
+    alpha: 300
+    offline_steps: 70000
+  fql_cfp:
+    alpha: 300
+    offline_steps: 72000
+    warmup_steps: 0
+  qcfql:
+    alpha: 100
+    offline_steps: 70000
+  qcfql_cfp:
+    alpha: 100
+    offline_steps: 72000
+    warmup_steps: 0
+evaluation:
+  episodes: 50
+  every: 5000
+  offline_every: 5000
+checkpoint_every: 5000
