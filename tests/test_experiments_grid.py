@@ -243,9 +243,10 @@ def test_preset_cpu_study_lift() -> None:
         assert run.evaluation["episodes"] == 50 and run.evaluation["every"] == 10_000
 
 
-def test_preset_cpu_study_lift_control_spends_the_study_updates_offline() -> None:
-    study = {r.run_id: r for r in load_grid(PRESETS / "cpu_study_lift.yml").runs}
-    control = load_grid(PRESETS / "cpu_study_lift_control.yml")
+@pytest.mark.parametrize("study_name", ["cpu_study_lift", "plateau_study_cube", "plateau_study_cube_150k"])
+def test_preset_control_spends_the_study_updates_offline(study_name: str) -> None:
+    study = {r.run_id: r for r in load_grid(PRESETS / f"{study_name}.yml").runs}
+    control = load_grid(PRESETS / f"{study_name}_control.yml")
     assert {r.run_id for r in control.runs} == set(study)
     for run in control.runs:
         twin = study[run.run_id]
@@ -253,6 +254,18 @@ def test_preset_cpu_study_lift_control_spends_the_study_updates_offline() -> Non
         assert run.kwargs["offline_steps"] == updates and run.kwargs.get("warmup_steps", 0) == 0
         same = {k: v for k, v in run.kwargs.items() if k not in ("offline_steps", "warmup_steps", "buffer_size")}
         assert same == {k: v for k, v in twin.kwargs.items() if k in same}
+
+
+@pytest.mark.parametrize(
+    ("probe_name", "study_name"),
+    [("plateau_probe_cube", "plateau_study_cube"), ("plateau_probe_cube_150k", "plateau_study_cube_150k")],
+)
+def test_plateau_study_starts_from_its_probe_models(probe_name: str, study_name: str) -> None:
+    """Every probe run's pretrained model is the starting point of the study run of the same method and seed: the
+    pretraining keys agree, so ``--pretrained-from`` the probe's results imports them instead of training again."""
+    probe = {(r.algo, r.seed): r.pretrain_key for r in load_grid(PRESETS / f"{probe_name}.yml").runs}
+    study = {(r.algo, r.seed): r.pretrain_key for r in load_grid(PRESETS / f"{study_name}.yml").runs}
+    assert probe and all(study[method_seed] == key for method_seed, key in probe.items())
 
 
 # ------------------------------------------------------------------------------------------- validation, hashes
