@@ -1,7 +1,7 @@
 # Fifth plateau probe (docs/results.md, "The offline plateau"): a task whose plateau leaves room above it. On Cube
 # Double task 1 from the 100 task-directed demonstrations (the fourth probe, experiments/plateau_probe_cube_150k.yml)
-# FQL's offline phase reached 47-50 of 50 from 90k updates on, so a fine-tuning study from its plateau can show no
-# gain over its control there. Cube Triple task 1 from 100 task-directed demonstrations (the Cube Triple study's data
+# the first run to finish, FQL seed 0, reached 47-50 of 50 at every evaluation from 90k updates on: a study from
+# such a plateau has almost no room for fine-tuning to beat its control. Cube Triple task 1 from 100 task-directed demonstrations (the Cube Triple study's data
 # and size: 2 x 128 networks, batch 128, alpha 300, 200-step episodes) rose more slowly in that study and its
 # control. The offline phase runs 150k updates with an evaluation every 10k, for FQL (O2O: actor + critic) and
 # FQL-CFP (behaviour cloning and the one-step policy only), the whole update compiled, 5 seeds (seed-major).
