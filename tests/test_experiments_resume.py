@@ -347,6 +347,29 @@ def test_a_longer_offline_phase_continues_a_shorter_one(ogbench_data_dir: Path, 
     assert "and the earlier part of 1 continued here" in (tmp_path / "report" / "report.md").read_text()
 
 
+def test_a_running_offline_phase_names_its_data(ogbench_data_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    """While a shared offline phase runs, its ``pretrain.json`` already records its data files: the plateau report
+    reads its curve so far beside finished ones of the same data without calling them a second data version."""
+    from sb3_cfp.experiments import jobs
+
+    spec = tiny_grid(ogbench_data_dir, algorithms=["fql"], seeds=[1], algorithm_overrides={})
+    spec["evaluation"] = {**spec["evaluation"], "offline_every": 2}
+    seen: list[dict] = []
+    save = jobs._save_model
+
+    def save_and_look(model, path):  # the offline phase is over, the phase is not yet recorded as done
+        if (Path(path).parent / "pretrain.json").is_file():
+            seen.append(read_json(Path(path).parent / "pretrain.json"))
+        save(model, path)
+
+    monkeypatch.setattr(jobs, "_save_model", save_and_look)
+    run_grid(load_grid(spec), tmp_path / "res", backend="serial", printer=None)
+    [running] = seen
+    assert running["status"] == "running"
+    [finished] = [read_json(f / "pretrain.json") for f in (tmp_path / "res" / "pretrained").iterdir()]
+    assert running["data"] == finished["data"] and finished["data"][0]["sha256"]
+
+
 @pytest.mark.parametrize("reuse", [True, False])
 def test_an_offline_curve_evaluates_inside_the_offline_phase_without_changing_it(
     reuse: bool, ogbench_data_dir: Path, tmp_path: Path

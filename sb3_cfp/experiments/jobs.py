@@ -370,7 +370,7 @@ def run_pretrain(job: dict[str, Any]) -> dict[str, Any]:
         checkpoint = latest_checkpoint(checkpoint_dir)
         if checkpoint is not None:  # the offline phase continues: on the data it started with
             check_same_data(earlier_data, data, "the earlier attempt of this offline phase")
-        status.data["data"] = data
+        status.update(data=data)  # written now: the plateau report reads a running phase's curve with its data
         env = make_env(config)
         records: dict[str, Any] = {"compute": {}}
         shorter = None if checkpoint is not None else shorter_pretraining(folder.parent, config)

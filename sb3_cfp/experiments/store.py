@@ -338,6 +338,14 @@ class StatusFile:
             },
         )
 
+    def update(self, **fields: Any) -> None:
+        """Set top-level fields and write the record now, so that a reader sees them while the attempt runs.
+
+        :param fields: JSON-compatible values
+        """
+        self.data.update(fields)
+        self._write()
+
     def note(self, **fields: Any) -> None:
         """Add fields to the current attempt.
 
