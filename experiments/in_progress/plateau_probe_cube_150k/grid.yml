@@ -1,0 +1,36 @@
+name: plateau_probe_cube_150k
+algorithms:
+- fql
+- fql_cfp
+- qcfql_cfp
+envs:
+- cube-double-play-singletask-task1-v0
+seeds: 5
+budget:
+  width: 0.25
+  depth: 2
+overrides:
+  dataset_kwargs:
+    dataset_dir: data/ogbench_demos/cube-double-task1
+  env_kwargs:
+    max_episode_steps: 200
+  offline_steps: 150000
+  n_timesteps: 1
+  batch_size: 128
+  learning_starts: 0
+  phase_log_interval: 10000
+  compile_update: true
+algorithm_overrides:
+  fql:
+    alpha: 300
+  fql_cfp:
+    alpha: 300
+    warmup_steps: 0
+  qcfql_cfp:
+    alpha: 100
+    warmup_steps: 0
+evaluation:
+  episodes: 50
+  every: 10000
+  offline_every: 10000
+checkpoint_every: 10000
