@@ -91,3 +91,19 @@ def test_saved_zip_excludes_offline_data(tmp_path) -> None:
     loaded = type(model).load(tmp_path / "m.zip", env=PointEnv())
     with pytest.raises(ValueError, match="needs offline data"):
         loaded.learn(2)
+
+
+def test_saved_zip_holds_no_path_of_the_training_machine(tmp_path) -> None:
+    """The last checkpoint's path (named by the divergence error) stays with the process: a saved file moved to
+    another machine carries no path of the one that trained it."""
+    import zipfile
+
+    from sb3_cfp.common.callbacks import Checkpoint
+
+    model = make_model("fql", offline_steps=4)
+    model.learn(2, callback=Checkpoint(tmp_path / "checkpoints", every=2))
+    assert model.last_checkpoint is not None and str(tmp_path) in model.last_checkpoint
+    model.save(tmp_path / "m.zip")
+    with zipfile.ZipFile(tmp_path / "m.zip") as archive:
+        assert all(str(tmp_path).encode() not in archive.read(name) for name in archive.namelist())
+    assert type(model).load(tmp_path / "m.zip", env=PointEnv()).last_checkpoint is None

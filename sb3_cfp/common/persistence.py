@@ -47,7 +47,8 @@ class FlowPersistence:
 
     def _excluded_save_params(self) -> list[str]:
         excluded = ["actor_bc_flow", "actor_onestep", "critic", "critic_target", "_phase_callback", "_compiled_update"]
-        return [*super()._excluded_save_params(), *excluded]
+        # last_checkpoint is a path on the machine that trained the model: the file may be moved, the path not
+        return [*super()._excluded_save_params(), *excluded, "last_checkpoint"]
 
     def save(
         self,
