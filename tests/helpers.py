@@ -1,4 +1,5 @@
-"""Shared test helpers: a tiny point-mass env, an offline dataset for it, and tiny models of every variant."""
+"""Shared test helpers: a tiny point-mass env, an offline dataset for it, tiny models of every variant, and synthetic
+results directories."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ import yaml
 from gymnasium import spaces
 
 from sb3_cfp import ALGORITHMS
+from sb3_cfp.common.atomic import write_json
 from sb3_cfp.datasets import OfflineDataset
+from sb3_cfp.experiments.grid import load_grid
+from sb3_cfp.experiments.store import StatusFile, claim, run_dir
 
 
 class PointEnv(gym.Env):
@@ -161,3 +165,46 @@ def assert_readable(saved: list[dict[str, Any]], count: int) -> None:
     for figure in saved:
         assert figure["dpi"] >= DPI >= 150 and figure["width_px"] >= 900, figure
         assert figure["min_font_pt"] >= MIN_FONT_PT >= 10, figure
+
+
+# ------------------------------------------------------------------ synthetic results directories (no training)
+TASKS = [f"cube-double-play-singletask-task{i}-v0" for i in (1, 2, 3)]
+STEPS = [0, 100, 200]
+
+
+def fake_results(
+    root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = (), steps: list[int] = STEPS
+) -> dict:
+    """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id.
+    ``steps``: the online steps of the evaluations (``[0, 1]``: an offline-only control)."""
+    grid = load_grid({"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds})
+    claim(root, grid)
+    truth = {}
+    for run in grid.runs:
+        if run.run_id in skip:
+            continue
+        rates = rng.integers(0, 11, size=1 + len(steps) + (run.paradigm == "cfp")) / 10
+        phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(steps) - 1)
+        at = [0] * (len(phases) - len(steps) + 1) + steps[1:]
+        evaluations = [
+            {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": float(-100 * (1 - r))}
+            for p, s, r in zip(phases, at, rates)
+        ]
+        folder = run_dir(root, run)
+        folder.mkdir(parents=True)
+        record = {
+            "status": "done",
+            "algo": run.algo,
+            "env_id": run.env_id,
+            "seed": run.seed,
+            "setting_label": run.setting_label,
+            "pretrain_key": run.pretrain_key,
+            "evaluations": evaluations,
+            "compute": {"offline": {"wall_s": 2.0, "updates": 10, "computed_in": "this run"}},
+        }
+        write_json(folder / "evaluations.json", record)
+        status = StatusFile(folder / "status.json", run.config_hash)
+        status.start()
+        status.finish()
+        truth[run.run_id] = record
+    return truth

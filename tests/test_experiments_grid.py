@@ -243,7 +243,9 @@ def test_preset_cpu_study_lift() -> None:
         assert run.evaluation["episodes"] == 50 and run.evaluation["every"] == 10_000
 
 
-@pytest.mark.parametrize("study_name", ["cpu_study_lift", "plateau_study_cube", "plateau_study_cube_150k"])
+@pytest.mark.parametrize(
+    "study_name", ["cpu_study_lift", "plateau_study_cube", "plateau_study_cube_150k", "plateau_study_cube_25demos"]
+)
 def test_preset_control_spends_the_study_updates_offline(study_name: str) -> None:
     study = {r.run_id: r for r in load_grid(PRESETS / f"{study_name}.yml").runs}
     control = load_grid(PRESETS / f"{study_name}_control.yml")
@@ -258,7 +260,11 @@ def test_preset_control_spends_the_study_updates_offline(study_name: str) -> Non
 
 @pytest.mark.parametrize(
     ("probe_name", "study_name"),
-    [("plateau_probe_cube", "plateau_study_cube"), ("plateau_probe_cube_150k", "plateau_study_cube_150k")],
+    [
+        ("plateau_probe_cube", "plateau_study_cube"),
+        ("plateau_probe_cube_150k", "plateau_study_cube_150k"),
+        ("plateau_probe_cube_25demos", "plateau_study_cube_25demos"),
+    ],
 )
 def test_plateau_study_starts_from_its_probe_models(probe_name: str, study_name: str) -> None:
     """Every probe run's pretrained model is the starting point of the study run of the same method and seed: the

@@ -7,54 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_readable, record_saved_figures
+from helpers import STEPS, TASKS, assert_readable, fake_results, record_saved_figures
 from scipy import stats
 
-from sb3_cfp.common.atomic import write_json
 from sb3_cfp.experiments.grid import load_grid
 from sb3_cfp.experiments.report import curve_points, data_label, load_results, read_run, write_report
-from sb3_cfp.experiments.store import StatusFile, claim, run_dir
-
-TASKS = [f"cube-double-play-singletask-task{i}-v0" for i in (1, 2, 3)]
-STEPS = [0, 100, 200]
-
-
-def fake_results(
-    root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = (), steps: list[int] = STEPS
-) -> dict:
-    """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id.
-    ``steps``: the online steps of the evaluations (``[0, 1]``: an offline-only control)."""
-    grid = load_grid({"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds})
-    claim(root, grid)
-    truth = {}
-    for run in grid.runs:
-        if run.run_id in skip:
-            continue
-        rates = rng.integers(0, 11, size=1 + len(steps) + (run.paradigm == "cfp")) / 10
-        phases = ["offline"] + (["warmup"] if run.paradigm == "cfp" else []) + ["online"] * (len(steps) - 1)
-        at = [0] * (len(phases) - len(steps) + 1) + steps[1:]
-        evaluations = [
-            {"phase": p, "online_steps": s, "success_rate": float(r), "return_mean": float(-100 * (1 - r))}
-            for p, s, r in zip(phases, at, rates)
-        ]
-        folder = run_dir(root, run)
-        folder.mkdir(parents=True)
-        record = {
-            "status": "done",
-            "algo": run.algo,
-            "env_id": run.env_id,
-            "seed": run.seed,
-            "setting_label": run.setting_label,
-            "pretrain_key": run.pretrain_key,
-            "evaluations": evaluations,
-            "compute": {"offline": {"wall_s": 2.0, "updates": 10, "computed_in": "this run"}},
-        }
-        write_json(folder / "evaluations.json", record)
-        status = StatusFile(folder / "status.json", run.config_hash)
-        status.start()
-        status.finish()
-        truth[run.run_id] = record
-    return truth
+from sb3_cfp.experiments.store import claim
 
 
 def _runs(truth: dict, algo: str, task: str) -> list[dict]:

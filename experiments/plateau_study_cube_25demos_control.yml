@@ -1,0 +1,39 @@
+# Equal-updates control of the study from the sixth probe's plateau (experiments/plateau_study_cube_25demos.yml):
+# every update of a study run spent on the 25 demonstrations alone, continued from the same 150k-update model (the
+# probe's offline phase is copied with --pretrained-from and continued, not repeated). O2O: 150k offline + 20k online
+# updates -> 170k offline updates; CFP: 150k critic-free + 2k warm-up + 20k online updates -> 172k critic-free
+# updates. Its "after offline" success is that much training without fine-tuning (the one online step after it is
+# there only because a run needs one); its offline curve continues the probe's every 10k updates.
+#
+#   python -m sb3_cfp.experiments run experiments/plateau_study_cube_25demos_control.yml \
+#       --out results/plateau_study_cube_25demos_control --workers 2 \
+#       --pretrained-from results/plateau_probe_cube_25demos
+#   python -m sb3_cfp.experiments report results/plateau_study_cube_25demos_control \
+#       --out docs/results/plateau_study_cube_25demos_control
+#   python -m sb3_cfp.experiments compare results/plateau_study_cube_25demos \
+#       results/plateau_study_cube_25demos_control --field-a online --field-b offline \
+#       --out docs/results/plateau_study_cube_25demos_control/compare_with_study.md
+name: plateau_study_cube_25demos_control
+algorithms: [fql, fql_cfp]
+envs: [cube-double-play-singletask-task1-v0]
+seeds: 5
+budget:
+  width: 0.25       # 512 -> 128
+  depth: 2
+overrides:
+  dataset_kwargs: {dataset_dir: data/ogbench_demos/cube-double-task1-25}
+  env_kwargs: {max_episode_steps: 200}
+  n_timesteps: 1
+  batch_size: 128
+  alpha: 300
+  learning_starts: 0
+  phase_log_interval: 10000
+  compile_update: true
+algorithm_overrides:
+  fql: {offline_steps: 170000}
+  fql_cfp: {offline_steps: 172000, warmup_steps: 0}
+evaluation:
+  episodes: 50
+  every: 10000
+  offline_every: 10000
+checkpoint_every: 10000
