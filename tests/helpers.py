@@ -87,6 +87,11 @@ TINY = dict(batch_size=16, policy_kwargs=dict(net_arch=[16, 16]), seed=0, phase_
 """Settings that make every variant run in milliseconds per update."""
 
 
+def point_dataset(name: str, **kwargs: Any) -> OfflineDataset:
+    """A dataset loader for :class:`PointEnv` ids (tests register it as a dataset source): 4 episodes."""
+    return make_dataset(4)
+
+
 def make_model(key: str, env=None, offline_steps: int = 6, warmup_steps: int = 4, **kwargs):
     """A tiny model of variant ``key`` on :class:`PointEnv` with a 4-episode dataset (chunked variants: h = 3)."""
     cls = ALGORITHMS[key]

@@ -16,6 +16,9 @@ def test_npz_round_trip(tmp_path) -> None:
     for key, value in data.to_dict().items():
         np.testing.assert_array_equal(getattr(loaded, key), value)
     assert loaded.num_episodes == data.num_episodes == 3
+    # a benchmark loader's arguments (a saved model's dataset_kwargs) with a file: named, not a TypeError
+    with pytest.raises(DatasetError, match=r"takes no arguments but the name; got \['dataset_dir'\]"):
+        load_dataset(str(tmp_path / "d.npz"), dataset_dir="data/ogbench_demos/x")
 
 
 def test_raw_ogbench_npz_gets_a_pointer_to_the_env_id(tmp_path) -> None:

@@ -263,6 +263,20 @@ def test_critic_mismatch_bad_input() -> None:
         critic_mismatch(tiny_model("qc"), PointEnv(), n_episodes=2, min_remaining=0)
 
 
+def test_critic_mismatch_without_offline_data_fails_before_the_rollouts(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sb3_cfp.diagnostics.mismatch as mismatch
+
+    o2o = ready(tiny_model("fql"))
+
+    def no_data() -> None:
+        raise ValueError("FQL needs offline data")
+
+    monkeypatch.setattr(o2o, "ensure_offline_data", no_data)
+    monkeypatch.setattr(mismatch, "rollout", lambda *args, **kwargs: pytest.fail("rolled out before the check"))
+    with pytest.raises(ValueError, match="the reference critic needs the model's offline data: FQL needs"):
+        critic_mismatch(o2o, PointEnv(), n_episodes=2, min_remaining=0, reference_steps=3)
+
+
 # ---------------------------------------------------------------------------- CLI
 @pytest.fixture
 def point_env_id() -> str:
@@ -297,6 +311,22 @@ def test_cli_writes_json_and_png(tmp_path, point_env_id, capsys, monkeypatch) ->
     record = json.loads((ref / "critic_mismatch.json").read_text())
     assert "reference" in record["metrics"]["critics"] and record["recommendation"]["basis"] == "reference"
     assert "critic - reference" in record["metrics"]["gaps"] and record["settings"]["reference_steps"] == 5
+
+
+def test_cli_reference_critic_defaults_to_the_dataset_of_the_env(tmp_path, point_env_id) -> None:
+    """A model whose env was built by its runner (an env object, no env id, no dataset name) names no dataset once
+    saved: ``--reference-steps`` then loads the dataset of ``--env``."""
+    from sb3_cfp.datasets.registry import DatasetSource, register_source
+
+    register_source(DatasetSource("diagnostics-point", lambda n: n == point_env_id, "helpers:point_dataset", "x"))
+    model = ready(tiny_model("fql", env=gym.make(point_env_id), dataset=None))
+    assert model.env_id is None and model.offline_data.name is None
+    model.save(tmp_path / "fql.zip")
+    out = tmp_path / "ref"
+    args = ["critic-mismatch", str(tmp_path / "fql.zip"), "--env", point_env_id, "--eval-episodes", "2"]
+    assert main([*args, "--min-remaining", "0", "--reference-steps", "3", "--out", str(out)]) == 0
+    record = json.loads((out / "critic_mismatch.json").read_text())
+    assert record["recommendation"]["basis"] == "reference" and record["settings"]["reference_steps"] == 3
 
 
 def test_cli_bad_input(tmp_path, point_env_id, capsys) -> None:

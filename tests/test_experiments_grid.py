@@ -244,7 +244,14 @@ def test_preset_cpu_study_lift() -> None:
 
 
 @pytest.mark.parametrize(
-    "study_name", ["cpu_study_lift", "plateau_study_cube", "plateau_study_cube_150k", "plateau_study_cube_25demos"]
+    "study_name",
+    [
+        "cpu_study_lift",
+        "plateau_study_cube",
+        "plateau_study_cube_150k",
+        "plateau_study_cube_25demos",
+        "plateau_study_cube_25demos_qcfql",
+    ],
 )
 def test_preset_control_spends_the_study_updates_offline(study_name: str) -> None:
     study = {r.run_id: r for r in load_grid(PRESETS / f"{study_name}.yml").runs}
@@ -264,14 +271,18 @@ def test_preset_control_spends_the_study_updates_offline(study_name: str) -> Non
         ("plateau_probe_cube", "plateau_study_cube"),
         ("plateau_probe_cube_150k", "plateau_study_cube_150k"),
         ("plateau_probe_cube_25demos", "plateau_study_cube_25demos"),
+        ("plateau_probe_cube_25demos", "plateau_warmup_steps_cube_25demos"),
+        ("plateau_probe_cube_25demos", "plateau_warmup_qloss_cube_25demos"),
     ],
 )
 def test_plateau_study_starts_from_its_probe_models(probe_name: str, study_name: str) -> None:
-    """Every probe run's pretrained model is the starting point of the study run of the same method and seed: the
-    pretraining keys agree, so ``--pretrained-from`` the probe's results imports them instead of training again."""
+    """Each study run of a method the probe has starts from the probe's pretrained model of the same method and
+    seed: the pretraining keys agree, so ``--pretrained-from`` the probe's results imports them instead of training
+    again (a method the probe lacks, such as QCFQL in the 150k study, trains its own)."""
     probe = {(r.algo, r.seed): r.pretrain_key for r in load_grid(PRESETS / f"{probe_name}.yml").runs}
-    study = {(r.algo, r.seed): r.pretrain_key for r in load_grid(PRESETS / f"{study_name}.yml").runs}
-    assert probe and all(study[method_seed] == key for method_seed, key in probe.items())
+    study = [(r.algo, r.seed, r.pretrain_key) for r in load_grid(PRESETS / f"{study_name}.yml").runs]
+    shared = [(algo, seed, key) for algo, seed, key in study if algo in {a for a, _ in probe}]
+    assert shared and all(probe.get((algo, seed)) == key for algo, seed, key in shared)
 
 
 # ------------------------------------------------------------------------------------------- validation, hashes

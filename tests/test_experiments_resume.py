@@ -311,6 +311,39 @@ def test_a_grid_starts_from_the_pretrained_models_of_another(ogbench_data_dir: P
     assert not (tmp_path / "o" / "runs").exists()  # nothing ran
 
 
+def test_a_grid_naming_an_online_setting_imports_the_phase_of_one_that_did_not(
+    ogbench_data_dir: Path, tmp_path: Path
+) -> None:
+    """A Q-loss ablation (``warmup_q_loss: false`` named) from a probe that left it at its default: the keys differ
+    only in the names of online-only settings, so --pretrained-from copies the phase under the ablation's key, and
+    its runs equal those of the ablation run alone; the reverse (the source named a setting this grid leaves at its
+    default, which a shared checkpoint would carry over) is refused."""
+    from sb3_cfp.experiments.store import ResultsDirError
+
+    first = tiny_grid(ogbench_data_dir, algorithms=["fql_cfp"], seeds=[3], algorithm_overrides={})
+    first["overrides"]["warmup_steps"] = 2
+    run_grid(load_grid(first), tmp_path / "first", backend="serial", printer=None)
+    [source] = (tmp_path / "first" / "pretrained").iterdir()
+    ablation = {**first, "name": "ablation", "overrides": {**first["overrides"], "warmup_q_loss": False}}
+    [key] = load_grid(ablation).pretrain_groups()
+    assert key != source.name
+    run_grid(load_grid(ablation), tmp_path / "abl", backend="serial", printer=None, pretrained_from=tmp_path / "first")
+    run_grid(load_grid(ablation), tmp_path / "alone", backend="serial", printer=None)
+    copied = tmp_path / "abl" / "pretrained" / key
+    assert (copied / "model.zip").read_bytes() == (source / "model.zip").read_bytes()
+    assert read_json(copied / "imported.json") == {"from_grid": first["name"], "from_key": source.name}
+    assert read_json(copied / "pretrain.source.json") == read_json(source / "pretrain.json")
+    assert (
+        read_json(copied / "pretrain.json")["pretrain_config"]
+        == read_json(tmp_path / "alone" / "pretrained" / key / "pretrain.json")["pretrain_config"]
+    )
+    a, b = (read_json(run_folders(tmp_path / d)[0] / "evaluations.json") for d in ("abl", "alone"))
+    assert a["compute"]["offline"]["computed_in"] == f"pretrained/{key}"
+    assert [e["returns"] for e in a["evaluations"]] == [e["returns"] for e in b["evaluations"]]
+    with pytest.raises(ResultsDirError, match="holds no finished pretrained model"):
+        run_grid(load_grid(first), tmp_path / "back", backend="serial", printer=None, pretrained_from=tmp_path / "abl")
+
+
 def test_a_longer_offline_phase_continues_a_shorter_one(ogbench_data_dir: Path, tmp_path: Path) -> None:
     """The equal-updates control from a study's pretrained models: a grid whose offline phase is longer copies the
     shorter finished phase of the same settings (--pretrained-from) and continues it, bit for bit the phase it runs

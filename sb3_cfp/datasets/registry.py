@@ -109,6 +109,13 @@ def load_dataset(name: str, **kwargs: Any) -> OfflineDataset:
     if source is not None:
         return source.load(name, **kwargs)
     if name.endswith(".npz"):
+        extra = sorted(set(kwargs) - {"name"})
+        if extra:  # e.g. a model saved with its benchmark loader's dataset_kwargs, given a file to load instead
+            raise DatasetError(
+                f"{name!r} is an .npz file in the OfflineDataset format, whose loader takes no arguments but the name; "
+                f"got {extra}. These are a benchmark loader's arguments (a saved model keeps its dataset_kwargs): "
+                "load the data by their env id with them, or the file without them"
+            )
         try:
             return load_npz(name, **kwargs)
         except DatasetError as err:

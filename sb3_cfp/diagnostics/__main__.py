@@ -66,7 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument(
         "--reference-steps", type=int, default=0, help="also measure a fresh critic after N TD updates on D"
     )
-    cm.add_argument("--dataset", default=None, help="offline dataset id/path for --reference-steps")
+    cm.add_argument(
+        "--dataset",
+        default=None,
+        help="offline dataset id/path for --reference-steps (default: the model's, else the dataset of --env)",
+    )
     add_deprecated(
         cm, "--bootstrap", cm.add_argument("--n-bootstrap", type=int, default=1000, help="episode resamples")
     )
@@ -156,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.dataset is not None:
             kwargs["dataset"] = args.dataset
         model = _load_model(args.model, args.algo, **kwargs)
+        if args.reference_steps and args.dataset is None and model.offline_data.name is None and model.env_id is None:
+            # a model saved by a runner that built its env itself names no dataset: the task's own is the default
+            model.set_dataset(args.env)
         result = critic_mismatch(
             model,
             args.env,

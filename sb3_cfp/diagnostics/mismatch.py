@@ -189,6 +189,14 @@ def _td_step(policy: Any, batch: Any, discount: float, q_agg: str, tau: float) -
     return float(loss.detach())
 
 
+def _require_offline_data(model: Any) -> None:
+    """Load the model's offline data for the reference critic, or say why it cannot be had."""
+    try:
+        model.ensure_offline_data()
+    except (ValueError, OSError, RuntimeError) as err:
+        raise ValueError(f"the reference critic needs the model's offline data: {err}") from err
+
+
 def reference_policy(model: Any, steps: int, batch_size: int | None = None) -> Any:
     """A copy of the model's policy with a fresh critic trained for ``steps`` TD updates on the offline data.
 
@@ -202,10 +210,7 @@ def reference_policy(model: Any, steps: int, batch_size: int | None = None) -> A
     """
     if steps < 1:
         raise ValueError(f"reference_steps must be >= 1, got {steps}")
-    try:
-        model.ensure_offline_data()
-    except (ValueError, OSError, RuntimeError) as err:
-        raise ValueError(f"the reference critic needs the model's offline data: {err}") from err
+    _require_offline_data(model)
     policy = copy.deepcopy(model.policy)
     policy.reset_critic()
     policy.set_training_mode(True)
@@ -368,6 +373,8 @@ def critic_mismatch(
     if min_remaining is not None and (not isinstance(min_remaining, (int, np.integer)) or min_remaining < 0):
         raise ValueError(f"min_remaining must be an integer >= 0, got {min_remaining!r}")
     check_has_critic(model)
+    if reference_steps:  # before the rollouts: missing data is an error in seconds, not after them
+        _require_offline_data(model)
     vec_env = as_vec_env(env)
     check_spaces(model, vec_env)
     gamma, horizon, q_agg = float(model.gamma), int(model.horizon), str(model.q_agg)

@@ -165,6 +165,32 @@ def shorter_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path 
     return None if best is None else best[1]
 
 
+def equivalent_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path | None:
+    """A finished offline phase under ``pretrained_root`` that is ``config``'s under another key: its pretraining
+    config equals ``config``'s but for the names of the online-only settings
+    (:data:`~sb3_cfp.experiments.grid.ONLINE_ONLY_KEYS`), of which
+    its grid named no more than ``config``'s does. The key keeps those names because runs sharing one checkpoint set
+    the same attributes on it; a run sets every online-only setting it names on the model it loads, so a phase whose
+    grid left one of them at its default (``warmup_q_loss`` in a probe, named by a Q-loss ablation) is the same phase.
+
+    :param pretrained_root: a results directory's ``pretrained/`` folder
+    :param config: a run of the pretraining to compute
+    """
+    mine = config.pretrain_config()
+    my_names = set(mine.pop("online_keys", []))
+    root = Path(pretrained_root)
+    if not root.is_dir():
+        return None
+    for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        if folder.name == config.pretrain_key or not has_pretrained_model(folder, folder.name):
+            continue
+        theirs = dict(read_json(folder / "pretrain.json").get("pretrain_config", {}))
+        their_names = set(theirs.pop("online_keys", []))
+        if theirs == mine and their_names <= my_names:
+            return folder
+    return None
+
+
 IMPORTED_FILE = "imported.json"
 """Written into a pretrained folder copied from another grid: ``{"from_grid": <that grid's name>}``."""
 
@@ -175,8 +201,10 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
     A pretraining key names its offline settings exactly (:meth:`RunConfig.pretrain_key`), so a finished
     ``source/pretrained/<key>`` with one of this grid's keys is the offline phase those runs would train; copying it
     (not linking: each results directory stays self-contained) lets them start from it. For a key the source lacks,
-    the source's longest shorter offline phase of the same settings (:func:`shorter_pretraining`) is copied, and
-    this grid's pretraining continues it. Keys this grid already has
+    the source's same phase under a key that names fewer online-only settings (:func:`equivalent_pretraining`) is
+    copied under this grid's key (the source's ``pretrain.json`` kept as ``pretrain.source.json``, its key in
+    ``imported.json``), else its longest shorter offline phase of the same settings (:func:`shorter_pretraining`) is
+    copied, and this grid's pretraining continues it. Keys this grid already has
     are left alone; unfinished source folders are not copied. Each copy gets an ``imported.json`` naming the source
     grid, which the runs starting from it carry into their compute record (``compute.offline.from_grid``).
 
@@ -190,12 +218,17 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
     if not (source / "grid.json").is_file():
         raise ResultsDirError(f"--pretrained-from {str(source)!r} is not a results directory (no grid.json there)")
     groups = grid.pretrain_groups()
-    usable = [key for key in groups if has_pretrained_model(pretrain_dir(source, key), key)]
-    # a key the source lacks may continue a shorter offline phase of the source (the equal-updates control)
+    pretrained = Path(source) / "pretrained"
+    # (source folder, key it takes here): the same key; else the same phase under a key naming fewer online-only
+    # settings; else a shorter offline phase of the same settings, continued here (the equal-updates control)
+    usable: dict[str, tuple[Path, str]] = {}
     for key, runs in groups.items():
-        shorter = None if key in usable else shorter_pretraining(Path(source) / "pretrained", runs[0])
-        if shorter is not None and shorter.name not in usable:
-            usable.append(shorter.name)
+        if has_pretrained_model(pretrain_dir(source, key), key):
+            usable[key] = (pretrain_dir(source, key), key)
+        elif (same := equivalent_pretraining(pretrained, runs[0])) is not None:
+            usable[key] = (same, key)
+        elif (shorter := shorter_pretraining(pretrained, runs[0])) is not None:
+            usable.setdefault(shorter.name, (shorter, shorter.name))
     if not usable:
         raise ResultsDirError(
             f"--pretrained-from {str(source)!r} holds no finished pretrained model with one of this grid's "
@@ -204,16 +237,24 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
         )
     origin = {"from_grid": str(read_json(source / "grid.json").get("name", source.name))}
     copied = []
-    for key in usable:
-        target = pretrain_dir(root, key)
+    for key, (folder, as_key) in usable.items():
+        target = pretrain_dir(root, as_key)
         if target.exists():
             continue
-        tmp = target.with_name(f".{key}.tmp-{os.getpid()}")
-        shutil.copytree(pretrain_dir(source, key), tmp, ignore=shutil.ignore_patterns("checkpoints", ".*"))
+        tmp = target.with_name(f".{as_key}.tmp-{os.getpid()}")
+        shutil.copytree(folder, tmp, ignore=shutil.ignore_patterns("checkpoints", ".*"))
         # the runs record where their offline phase was computed, so a report does not count its time twice
-        write_json(tmp / IMPORTED_FILE, origin)
+        imported = dict(origin)
+        if folder.name != as_key:  # the same phase under this grid's key; the source's record is kept beside it
+            os.replace(tmp / "pretrain.json", tmp / "pretrain.source.json")
+            record = read_json(tmp / "pretrain.source.json")
+            config = groups[key][0]
+            record.update(config_hash=key, pretrain_key=key, pretrain_config=config.pretrain_config())
+            write_json(tmp / "pretrain.json", record)
+            imported["from_key"] = folder.name
+        write_json(tmp / IMPORTED_FILE, imported)
         os.replace(tmp, target)
-        copied.append(key)
+        copied.append(as_key)
     return copied
 
 
