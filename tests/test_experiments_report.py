@@ -79,7 +79,8 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path, monkeypatch: 
     entry = report["per_task"][TASKS[0]]["fql_cfp"]
     cell = f"{100 * entry['offline']['mean']:.1f} [{100 * entry['offline']['ci'][0]:.1f}, "
     assert cell in text and "FQL-CFP" in text and "FQL-O2O" in text
-    phase_rows = [line for line in text.splitlines() if line.startswith(f"| {TASKS[0]} | FQL-")]
+    phase_section = text.split("## Every phase")[1].split("Mean episode return")[0]
+    phase_rows = [line for line in phase_section.splitlines() if line.startswith(f"| {TASKS[0]} | FQL-")]
     assert len(phase_rows) == 2
     o2o_row, cfp_row = (row.strip("| ").split(" | ") for row in phase_rows)
     assert o2o_row[1] == "FQL-O2O" and o2o_row[4] == "–" and o2o_row[7] == "–"
@@ -91,6 +92,45 @@ def test_report_numbers_match_a_direct_computation(tmp_path: Path, monkeypatch: 
         assert (tmp_path / "rep" / name).stat().st_size > 1000
     assert_readable(figures, 3)
     assert json.loads((tmp_path / "rep" / "report.json").read_text())["per_task"] == report["per_task"]
+
+
+def test_dips_below_the_plateau_against_a_direct_count(tmp_path: Path) -> None:
+    """Per run: the first and the worst fine-tuning point against the offline success (CFP's after-warm-up point
+    counts, O2O's step 0 is the plateau), Fisher's one-sided p times the number of points; per method the counts."""
+    truth = fake_results(tmp_path / "res", [0, 1, 2, 3], np.random.default_rng(7))
+    for record in truth.values():  # fake_results writes no episode counts: give every evaluation 10
+        for e in record["evaluations"]:
+            e["episodes"] = 10
+        folder = tmp_path / "res" / "runs" / record["algo"] / record["env_id"] / "default" / f"seed{record['seed']}"
+        (folder / "evaluations.json").write_text(json.dumps(record))
+    report = write_report(tmp_path / "res", tmp_path / "rep", reps=200)
+    for task in TASKS:
+        for algo in ("fql", "fql_cfp"):
+            runs = _runs(truth, algo, task)
+            got = report["dips"][task][algo]
+            below = significant = 0
+            for run, row in zip(runs, got["per_seed"]):
+                evals = run["evaluations"]
+                plateau = evals[0]["success_rate"]
+                points = [e["success_rate"] for e in evals[1:]]  # CFP: after the warm-up, then online
+                worst = min(points)
+                p = stats.fisher_exact(
+                    [[round(10 * plateau), 10 - round(10 * plateau)], [round(10 * worst), 10 - round(10 * worst)]],
+                    alternative="greater",
+                ).pvalue
+                assert row["plateau"] == plateau and row["first"] == points[0] and row["worst"] == worst
+                assert row["p"] == pytest.approx(min(1.0, p * len(points)))
+                below += worst < plateau
+                significant += min(1.0, p * len(points)) < 0.05
+            assert (got["runs"], got["below"], got["significant"]) == (4, below, significant)
+            first = [r["first"] - r["plateau"] for r in got["per_seed"]]
+            assert got["first_minus_plateau"]["mean"] == pytest.approx(np.mean(first))
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Dips below the plateau" in text
+    # an offline-only control has no fine-tuning points, so no dips
+    fake_results(tmp_path / "ctl", [0, 1], np.random.default_rng(8), steps=[0, 1])
+    control = write_report(tmp_path / "ctl", tmp_path / "ctl_rep", reps=50)
+    assert control["dips"] == {} and "## Dips" not in (tmp_path / "ctl_rep" / "report.md").read_text()
 
 
 def test_report_is_reproducible_and_lists_missing_runs(tmp_path: Path) -> None:

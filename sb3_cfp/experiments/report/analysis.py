@@ -3,7 +3,7 @@
 Per task, the mean over seeds of each :data:`SEED_FIELDS` number and of the curve, with rliable's stratified
 bootstrap CI; across the tasks every method completed, IQM and mean, curves, performance profiles and the
 probability of improvement of each CFP method over its O2O sibling; the difference of final success to that sibling
-per task; and the compute spent.
+per task; how often and how far fine-tuning fell below the plateau (:func:`run_dip`); and the compute spent.
 """
 
 from __future__ import annotations
@@ -31,6 +31,10 @@ SEED_FIELDS: tuple[str, ...] = ("offline", "start", "online", "offline_return", 
 """Per-seed numbers whose mean and CI the report gives per task and method: the success after the offline phase,
 at online step 0, after fine-tuning, the returns, and the paired gains ``online - offline`` and ``online - start``
 (each seed's own difference, so the CI of the gain is that of a paired comparison)."""
+
+DIP_LEVEL = 0.05
+"""A run's worst fine-tuning point is significantly below its plateau when the one-sided Fisher exact test of the
+two success counts, Bonferroni-corrected over the run's fine-tuning points, gives p below this."""
 
 PROFILE_TAUS = np.linspace(0.0, 1.0, 51)
 """The success thresholds of the performance profiles."""
@@ -177,12 +181,71 @@ def analyse(results: Results, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
         "performance_profiles": profiles,
         "probability_of_improvement": improvement,
         "differences": _differences(results, methods, reps, seed),
+        "dips": _dips(results, methods, reps, seed),
         "too_few_seeds": too_few_seeds_note(
             {f"{method_header(m)} on {task}": len(cells[m]["seeds"]) for task, cells in per_task.items() for m in cells}
         ),
         "compute": _compute(results, methods),
         "missing_runs": results.missing,
     }
+
+
+def run_dip(run: RunRecord) -> dict[str, Any]:
+    """The first and the worst point of a run's fine-tuning curve against its plateau (the success after the
+    offline phase), and whether the worst lies significantly below it.
+
+    The fine-tuning points are the online evaluations and, for CFP, the one after the warm-up (its critic is new from
+    there on, so a dip the reset causes shows there); O2O's step-0 point is the plateau itself. ``p`` is the one-sided
+    Fisher exact test that the worst point's success count is below the plateau's, times the number of points
+    (Bonferroni: the worst of k noisy points is often low by chance), capped at 1; None when the record does not
+    give the episode count.
+
+    :param run: a finished run with an online phase
+    """
+    from scipy.stats import fisher_exact
+
+    points = run.curve if registry.entry(run.algo).paradigm == "cfp" else run.curve[1:]
+    steps, rates = [s for s, _ in points], [r for _, r in points]
+    worst = int(np.argmin(rates))
+    p = None
+    if run.episodes > 0:
+        n = run.episodes
+        plateau, low = round(run.offline * n), round(rates[worst] * n)
+        test = fisher_exact([[plateau, n - plateau], [low, n - low]], alternative="greater")
+        p = min(1.0, float(test.pvalue) * len(points))
+    return {
+        "seed": run.seed,
+        "plateau": run.offline,
+        "first": rates[0],
+        "first_step": steps[0],
+        "worst": rates[worst],
+        "worst_step": steps[worst],
+        "p": p,
+    }
+
+
+def _dips(results: Results, methods: Sequence[str], reps: int, seed: int) -> dict[str, Any]:
+    """Per task and method with an online phase: how often fine-tuning fell below the plateau, and how far."""
+    from sb3_cfp.experiments.report.stats import mean_interval
+    from sb3_cfp.experiments.report.tables import OFFLINE_ONLY_STEPS
+
+    out: dict[str, Any] = {}
+    for task in results.tasks():
+        for method in methods:
+            runs = results.select(method, task)
+            if not runs or runs[0].curve[-1][0] <= OFFLINE_ONLY_STEPS:
+                continue
+            rows = [run_dip(r) for r in runs]
+            tested = [r for r in rows if r["p"] is not None]
+            out.setdefault(task, {})[method] = {
+                "runs": len(rows),
+                "below": sum(r["worst"] < r["plateau"] for r in rows),
+                "significant": sum(r["p"] < DIP_LEVEL for r in tested) if tested else None,
+                "first_minus_plateau": mean_interval([r["first"] - r["plateau"] for r in rows], reps, seed),
+                "worst_minus_plateau": mean_interval([r["worst"] - r["plateau"] for r in rows], reps, seed),
+                "per_seed": rows,
+            }
+    return out
 
 
 def _profiles(results: Results, methods: Sequence[str], tasks: Sequence[str], reps: int, seed: int) -> dict:

@@ -18,7 +18,14 @@ from sb3_cfp.experiments.report.plots import (
 )
 from sb3_cfp.experiments.report.records import display_name, load_results, method_header, refuse_mixed_data
 from sb3_cfp.experiments.report.stats import DEFAULT_REPS, DEFAULT_SEED
-from sb3_cfp.experiments.report.tables import aggregates_table, markdown, per_task_table, phase_table, return_table
+from sb3_cfp.experiments.report.tables import (
+    aggregates_table,
+    dip_table,
+    markdown,
+    per_task_table,
+    phase_table,
+    return_table,
+)
 
 
 def write_report(
@@ -101,6 +108,18 @@ def _markdown_report(report: dict[str, Any], figures: dict[str, str]) -> str:
         "",
         return_table(report),
     ]
+    if report.get("dips"):
+        lines += [
+            "## Dips below the plateau",
+            "",
+            "Each run's fine-tuning points (the online evaluations and, for CFP, the one after its warm-up) against "
+            "its success after the offline phase. *Significantly below*: the worst point's success count, by a "
+            "one-sided Fisher exact test against the offline count, Bonferroni-corrected over the run's points, "
+            "p < 0.05. "
+            "Differences in points, mean over seeds [95% bootstrap CI].",
+            "",
+            dip_table(report),
+        ]
     if report["aggregates"]:
         lines += [
             f"## Aggregates over {len(report['aggregate_tasks'])} tasks (rliable: stratified bootstrap over seeds)",

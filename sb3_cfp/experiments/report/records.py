@@ -31,6 +31,7 @@ class RunRecord:
     :param pretrain_key: its pretraining key
     :param data: size and SHA-256 of each data file it trained on (None: a record written before they were kept)
     :param data_label: what the data were, for figure titles (:func:`data_label`; empty: not read from a record)
+    :param episodes: episodes per evaluation (the fewest of the run's evaluations; 0: a record that does not say)
     """
 
     algo: str
@@ -47,6 +48,7 @@ class RunRecord:
     pretrain_key: str
     data: tuple[tuple[int, str], ...] | None = None
     data_label: str = ""
+    episodes: int = 0
 
     @property
     def method(self) -> str:
@@ -150,6 +152,7 @@ def read_run(path: str | Path) -> RunRecord:
         pretrain_key=data.get("pretrain_key", ""),
         data=None if data.get("data") is None else tuple((int(f["bytes"]), str(f["sha256"])) for f in data["data"]),
         data_label=_run_data_label(data, Path(path).parent / "config.json"),
+        episodes=min(int(e.get("episodes", 0)) for e in evaluations),
     )
 
 

@@ -194,6 +194,32 @@ def return_table(report: dict[str, Any]) -> str:
     return markdown(["Task", *[method_header(m) for m in methods]], rows)
 
 
+def dip_table(report: dict[str, Any]) -> str:
+    """Per task and method with an online phase: runs whose fine-tuning fell below the plateau, significantly so,
+    and the first and worst points minus the plateau (markdown; :func:`~.analysis.run_dip`).
+
+    :param report: the result of :func:`analyse`
+    """
+    header = ["Task", "Method", "runs", "any point below", "significantly below", "first point − plateau",
+              "worst point − plateau"]  # fmt: skip
+    rows = []
+    for task, cells in report.get("dips", {}).items():
+        for method, d in cells.items():
+            first, worst = d["first_minus_plateau"], d["worst_minus_plateau"]
+            rows.append(
+                [
+                    task,
+                    method_header(method),
+                    str(d["runs"]),
+                    str(d["below"]),
+                    "–" if d["significant"] is None else str(d["significant"]),
+                    estimate(first["mean"], first["ci"], signed_pct),
+                    estimate(worst["mean"], worst["ci"], signed_pct),
+                ]
+            )
+    return markdown(header, rows)
+
+
 def aggregates_table(report: dict[str, Any], latex: bool = False) -> str:
     """IQM and mean (%) with 95% CIs per method, after the offline phase and after online fine-tuning.
 
