@@ -276,13 +276,21 @@ def test_preset_control_spends_the_study_updates_offline(study_name: str) -> Non
     ],
 )
 def test_plateau_study_starts_from_its_probe_models(probe_name: str, study_name: str) -> None:
-    """Each study run of a method the probe has starts from the probe's pretrained model of the same method and
-    seed: the pretraining keys agree, so ``--pretrained-from`` the probe's results imports them instead of training
-    again (a method the probe lacks, such as QCFQL in the 150k study, trains its own)."""
-    probe = {(r.algo, r.seed): r.pretrain_key for r in load_grid(PRESETS / f"{probe_name}.yml").runs}
-    study = [(r.algo, r.seed, r.pretrain_key) for r in load_grid(PRESETS / f"{study_name}.yml").runs]
-    shared = [(algo, seed, key) for algo, seed, key in study if algo in {a for a, _ in probe}]
-    assert shared and all(probe.get((algo, seed)) == key for algo, seed, key in shared)
+    """Each study run of a method and seed the probe has starts from the probe's pretrained model: the pretraining
+    keys agree, or (an ablation naming an online-only setting the probe left at its default) the phases are the same
+    (:func:`~sb3_cfp.experiments.store.same_offline_phase`), so ``--pretrained-from`` the probe's results imports
+    them instead of training again. A method or seed the probe lacks trains its own."""
+    from sb3_cfp.experiments.store import same_offline_phase
+
+    probe = {(r.algo, r.seed): r for r in load_grid(PRESETS / f"{probe_name}.yml").runs}
+    shared = [
+        (probe[r.algo, r.seed], r) for r in load_grid(PRESETS / f"{study_name}.yml").runs if (r.algo, r.seed) in probe
+    ]
+    assert shared
+    for theirs, mine in shared:
+        assert theirs.pretrain_key == mine.pretrain_key or same_offline_phase(
+            theirs.pretrain_config(), mine.pretrain_config()
+        ), mine.run_id
 
 
 # ------------------------------------------------------------------------------------------- validation, hashes

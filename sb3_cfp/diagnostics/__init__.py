@@ -5,8 +5,6 @@
 - :class:`CriticMismatchCallback`: the same metrics during online fine-tuning, from the replay buffer;
 - :mod:`sb3_cfp.diagnostics.core`: the pure numpy functions both use (and the toy-MDP validation,
   :mod:`sb3_cfp.diagnostics.toy`);
-- :mod:`sb3_cfp.diagnostics.agreement`: whether the verdicts on a study's O2O models predicted, seed by seed,
-  where CFP ended above O2O;
 - ``python -m sb3_cfp.diagnostics critic-mismatch MODEL.zip --env ID``: the command line.
 """
 
@@ -21,7 +19,6 @@ _HOMES: dict[str, str] = {
     "Estimate": "core",
     "MetricTable": "core",
     "Recommendation": "core",
-    "agreement": "agreement",
     "RecommendationRule": "core",
     "bootstrap_metrics": "core",
     "critic_mismatch": "mismatch",

@@ -2,8 +2,7 @@
 
 Prints the metric table and the verdict, and writes ``critic_mismatch.json`` and ``critic_mismatch.png`` into
 ``--out``. ``reset-critic MODEL.zip --env ID --warmup-steps N`` measures the model with its critic kept and after
-the CFP route from the same file (a fresh critic and the warm-up), and writes ``critic_reset.json``. ``agreement
-VERDICTS... --study RESULTS`` sets each seed's verdict against whether CFP ended above O2O there. Exit status 0
+the CFP route from the same file (a fresh critic and the warm-up), and writes ``critic_reset.json``. Exit status 0
 on success, 2 on bad input (with the reason on stderr).
 """
 
@@ -97,21 +96,6 @@ def build_parser() -> argparse.ArgumentParser:
         rc, "--bootstrap", rc.add_argument("--n-bootstrap", type=int, default=1000, help="episode resamples")
     )
     rc.add_argument("--device", default="auto", help="torch device")
-    ag = sub.add_parser(
-        "agreement",
-        help="set critic-mismatch verdicts on O2O models against whether CFP ended above O2O, per seed",
-        description="Does the verdict on each seed's O2O model predict whether CFP ends above O2O on that seed "
-        "(docs/diagnostics.md)?",
-        formatter_class=DefaultsHelpFormatter,
-    )
-    ag.add_argument(
-        "verdicts", type=Path, nargs="+", help="critic_mismatch.json files, or folders holding them (one per seed)"
-    )
-    ag.add_argument("--study", type=Path, required=True, help="the study's results directory")
-    ag.add_argument("--o2o", default="fql", help="the O2O method of the study")
-    ag.add_argument("--cfp", default="fql_cfp", help="the CFP method of the study")
-    ag.add_argument("--env", default=None, help="the task (default: the study's only one)")
-    ag.add_argument("--out", type=Path, default=None, help="also write agreement.json and agreement.md here")
     tv = sub.add_parser(
         "toy-validation",
         help="validate the diagnostic on the toy MDP against the exact errors",
@@ -144,8 +128,6 @@ def main(argv: list[str] | None = None) -> int:
     :return: exit status
     """
     args = build_parser().parse_args(argv)
-    if args.command == "agreement":  # reads records only: no torch
-        return _agreement(args)
     import torch
 
     from sb3_cfp.diagnostics.mismatch import critic_mismatch
@@ -180,31 +162,6 @@ def main(argv: list[str] | None = None) -> int:
     json_path = result.save_json(args.out / "critic_mismatch.json")
     png_path = result.plot(args.out / "critic_mismatch.png")
     print(f"\nwrote {json_path} and {png_path}")
-    return 0
-
-
-def _agreement(args: argparse.Namespace) -> int:
-    """The ``agreement`` command: prints the per-seed table and the rate, optionally writes JSON and Markdown."""
-    import json
-
-    from sb3_cfp.diagnostics.agreement import agreement, agreement_table, read_verdicts, study_successes
-
-    try:
-        verdicts = read_verdicts(args.verdicts)
-        o2o = study_successes(args.study, args.o2o, args.env)
-        cfp = study_successes(args.study, args.cfp, args.env)
-        result = agreement(verdicts, o2o, cfp)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    result = {"study": str(args.study), "o2o": args.o2o, "cfp": args.cfp, **result}
-    table = agreement_table(result)
-    print(table, end="")
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "agreement.json").write_text(json.dumps(result, indent=1) + "\n")
-        (args.out / "agreement.md").write_text(table)
-        print(f"\nwrote {args.out / 'agreement.json'} and {args.out / 'agreement.md'}")
     return 0
 
 

@@ -9,6 +9,7 @@ Usage::
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
     python -m sb3_cfp.experiments plateau RESULTS_DIR --out DIR [--allow-mixed-data]    # offline curves
     python -m sb3_cfp.experiments overview SPEC.yml --out DIR       # one table and figure over several studies
+    python -m sb3_cfp.experiments agreement VERDICTS... --study RESULTS_DIR [--o2o fql] [--cfp fql_cfp] [--out DIR]
 
 ``run`` exits with status 1 when a run failed (the others still ran), 2 on bad input.
 """
@@ -100,6 +101,18 @@ def _parser() -> argparse.ArgumentParser:
     overview = command("overview", "one table and one figure over the reports and controls a spec file names")
     overview.add_argument("spec", help="overview spec (YAML: title, studies with report and control)")
     overview.add_argument("--out", required=True, help="output directory (overview.md, overview.json, overview.png)")
+    agreement = command(
+        "agreement",
+        "per seed, the critic-mismatch verdict on a study's O2O model against whether CFP ended above O2O there",
+    )
+    agreement.add_argument(
+        "verdicts", nargs="+", help="critic_mismatch.json files, or folders holding them (one per seed)"
+    )
+    agreement.add_argument("--study", required=True, help="the study's results directory")
+    agreement.add_argument("--o2o", default="fql", help="the O2O method of the study")
+    agreement.add_argument("--cfp", default="fql_cfp", help="the CFP method of the study")
+    agreement.add_argument("--env", default=None, help="the task (default: the study's only one)")
+    agreement.add_argument("--out", default=None, help="also write agreement.json and agreement.md here")
     show = command("show", "list the runs of a grid and the offline phases they share")
     show.add_argument("grid", help="grid YAML file")
     return parser
@@ -180,6 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             table = write_overview(args.spec, args.out)
             print(f"{len(table)} (study, method) rows written to {args.out}")
             return 0
+        if args.command == "agreement":
+            return _agreement(args)
         grid = load_grid(args.grid)
         print(f"{grid.name}: {describe_runs(grid.runs)}")
         groups = grid.pretrain_groups()
@@ -193,6 +208,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (GridError, FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _agreement(args: argparse.Namespace) -> int:
+    """The ``agreement`` command: prints the per-seed table and the rate, optionally writes JSON and Markdown."""
+    import json
+    from pathlib import Path
+
+    from sb3_cfp.experiments.agreement import agreement, agreement_table, read_verdicts, study_successes
+
+    verdicts = read_verdicts(args.verdicts)
+    o2o = study_successes(args.study, args.o2o, args.env)
+    cfp = study_successes(args.study, args.cfp, args.env)
+    result = {"study": str(args.study), "o2o": args.o2o, "cfp": args.cfp, **agreement(verdicts, o2o, cfp)}
+    table = agreement_table(result)
+    print(table, end="")
+    if args.out is not None:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "agreement.json").write_text(json.dumps(result, indent=1) + "\n")
+        (out / "agreement.md").write_text(table)
+        print(f"\nwrote {out / 'agreement.json'} and {out / 'agreement.md'}")
+    return 0
 
 
 def run_cli(argv: Sequence[str] | None = None) -> int:

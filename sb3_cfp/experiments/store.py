@@ -165,6 +165,19 @@ def shorter_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path 
     return None if best is None else best[1]
 
 
+def same_offline_phase(theirs: dict[str, Any], mine: dict[str, Any]) -> bool:
+    """Whether the offline phase of pretraining config ``theirs`` is that of ``mine`` (both
+    :meth:`~sb3_cfp.experiments.grid.RunConfig.pretrain_config`): equal but for the names of the online-only
+    settings, of which ``theirs`` names no more than ``mine`` (see :func:`equivalent_pretraining`).
+
+    :param theirs: the finished phase's config
+    :param mine: the config of the phase to compute
+    """
+    theirs, mine = dict(theirs), dict(mine)
+    their_names, my_names = set(theirs.pop("online_keys", [])), set(mine.pop("online_keys", []))
+    return theirs == mine and their_names <= my_names
+
+
 def equivalent_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path | None:
     """A finished offline phase under ``pretrained_root`` that is ``config``'s under another key: its pretraining
     config equals ``config``'s but for the names of the online-only settings
@@ -177,16 +190,13 @@ def equivalent_pretraining(pretrained_root: str | Path, config: RunConfig) -> Pa
     :param config: a run of the pretraining to compute
     """
     mine = config.pretrain_config()
-    my_names = set(mine.pop("online_keys", []))
     root = Path(pretrained_root)
     if not root.is_dir():
         return None
     for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
         if folder.name == config.pretrain_key or not has_pretrained_model(folder, folder.name):
             continue
-        theirs = dict(read_json(folder / "pretrain.json").get("pretrain_config", {}))
-        their_names = set(theirs.pop("online_keys", []))
-        if theirs == mine and their_names <= my_names:
+        if same_offline_phase(read_json(folder / "pretrain.json").get("pretrain_config", {}), mine):
             return folder
     return None
 

@@ -14,13 +14,14 @@ from typing import Any
 import numpy as np
 
 from sb3_cfp import registry
-from sb3_cfp.experiments.report.records import Results, RunRecord, method_header
+from sb3_cfp.experiments.report.records import OFFLINE_ONLY_STEPS, Results, RunRecord, method_header
 from sb3_cfp.experiments.report.stats import (
     DEFAULT_REPS,
     DEFAULT_SEED,
     difference_interval,
     interval,
     iqm_and_mean,
+    mean_interval,
     per_point,
     random_state,
     seeded,
@@ -226,9 +227,6 @@ def run_dip(run: RunRecord) -> dict[str, Any]:
 
 def _dips(results: Results, methods: Sequence[str], reps: int, seed: int) -> dict[str, Any]:
     """Per task and method with an online phase: how often fine-tuning fell below the plateau, and how far."""
-    from sb3_cfp.experiments.report.stats import mean_interval
-    from sb3_cfp.experiments.report.tables import OFFLINE_ONLY_STEPS
-
     out: dict[str, Any] = {}
     for task in results.tasks():
         for method in methods:

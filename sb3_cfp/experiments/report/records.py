@@ -12,6 +12,10 @@ from typing import Any
 
 from sb3_cfp import registry
 
+OFFLINE_ONLY_STEPS = 1
+"""A method whose runs end at this many online steps or fewer had no online phase worth the name (a control grid
+that spends its updates offline: a run needs one online step); its fine-tuning columns are left empty."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RunRecord:

@@ -11,7 +11,7 @@ from typing import Any
 
 from sb3_cfp import registry
 from sb3_cfp.experiments.report.analysis import cfp_pairs
-from sb3_cfp.experiments.report.records import method_header
+from sb3_cfp.experiments.report.records import OFFLINE_ONLY_STEPS, method_header
 
 
 def pct(value: float) -> str:
@@ -46,11 +46,6 @@ def estimate(value: float, ci: Sequence[float], fmt: Callable[[float], str] = pc
     :param fmt: how a number is written
     """
     return f"{fmt(value)} [{fmt(ci[0])}, {fmt(ci[1])}]"
-
-
-OFFLINE_ONLY_STEPS = 1
-"""A method whose runs end at this many online steps or fewer had no online phase worth the name (a control grid
-that spends its updates offline: a run needs one online step); its fine-tuning columns are left empty."""
 
 
 def has_online_phase(report: dict[str, Any], task: str, method: str) -> bool:

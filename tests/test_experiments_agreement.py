@@ -1,4 +1,4 @@
-"""The verdict-vs-outcome agreement (sb3_cfp/diagnostics/agreement.py): per seed, against a direct count."""
+"""The verdict-vs-outcome agreement (sb3_cfp/experiments/agreement.py): per seed, against a direct count."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from helpers import TASKS, fake_results
 from scipy import stats
 
-from sb3_cfp.diagnostics.__main__ import main
-from sb3_cfp.diagnostics.agreement import agreement, agreement_table, read_verdicts, study_successes
+from sb3_cfp.experiments.__main__ import main
+from sb3_cfp.experiments.agreement import agreement, agreement_table, read_verdicts, study_successes
 
 
 def _verdict_file(folder: Path, seed: int, verdict: str) -> Path:

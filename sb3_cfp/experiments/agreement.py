@@ -1,6 +1,7 @@
-"""Does the critic-mismatch verdict predict the study? Per seed, the diagnostic's verdict on an O2O model before
-fine-tuning set against whether CFP ended above O2O on that seed (``docs/diagnostics.md``, "Putting the verdict to
-the test").
+"""Does the critic-mismatch verdict predict the study? Per seed, the verdict of ``python -m sb3_cfp.diagnostics
+critic-mismatch`` on an O2O model before fine-tuning (its ``critic_mismatch.json``, read as a record: nothing of the
+diagnostics package is imported) set against whether CFP ended above O2O on that seed in the study's results
+(``docs/diagnostics.md``, "Putting the verdict to the test").
 
 A verdict that says the kept critic is the worse start (``reset_critic``, or ``critic_mismatched`` without a
 reference critic) predicts that CFP ends above O2O; one that says it is the better start (``keep_critic``,
