@@ -42,6 +42,15 @@ cmp_ cube_triple cpu_study_cube_triple cube_triple_control cpu_study_cube_triple
   cube_triple_control/compare_with_study.md
 cmp_ cube_qcfql cpu_study_cube_qcfql cube_qcfql_control cpu_study_cube_qcfql_control online offline \
   cube_qcfql_control/compare_with_study.md
+cmp_ plateau_cube_25demos plateau_study_cube_25demos plateau_cube_25demos_control plateau_study_cube_25demos_control \
+  online offline plateau_cube_25demos_control/compare_with_study.md
+# the critic-mismatch verdicts on the plateau study's O2O models against its outcome, per verdict basis
+for basis in reference absolute; do
+  mkdir -p "$out/critic_mismatch_plateau_cube_25demos/agreement_$basis"
+  "$PY" -m sb3_cfp.experiments agreement "$R"/critic_mismatch_plateau_cube_25demos/verdicts/"$basis"_fql_seed*.json \
+    --study "$(rec plateau_cube_25demos plateau_study_cube_25demos)" \
+    --out "$out/critic_mismatch_plateau_cube_25demos/agreement_$basis" >/dev/null
+done
 # the overview reads the reports and comparisons: from the rebuilt ones
 cp "$R/overview.yml" "$out/overview.yml"
 "$PY" -m sb3_cfp.experiments overview "$out/overview.yml" --out "$out/overview" >/dev/null
@@ -49,7 +58,7 @@ cp "$R/overview.yml" "$out/overview.yml"
 status=0
 while IFS= read -r -d '' committed; do
   rel="${committed#"$R"/}"
-  case "$rel" in */records/*) continue ;; esac
+  case "$rel" in */records/* | */verdicts/*) continue ;; esac  # the inputs
   if [ ! -f "$out/$rel" ]; then
     echo "not rebuilt: $R/$rel"; status=1
   elif ! cmp -s "$committed" "$out/$rel"; then

@@ -18,3 +18,6 @@ studies:
     control: lift_control/compare_with_study.json
   - label: Lift (30k / 32k offline)
     report: lift_long
+  - label: Cube Double, 25 demos, from the plateau (150k offline)
+    report: plateau_cube_25demos
+    control: plateau_cube_25demos_control/compare_with_study.json
