@@ -221,7 +221,8 @@ def _agreement(args: argparse.Namespace) -> int:
     o2o = study_successes(args.study, args.o2o, args.env)
     cfp = study_successes(args.study, args.cfp, args.env)
     result = {"study": str(args.study), "o2o": args.o2o, "cfp": args.cfp, **agreement(verdicts, o2o, cfp)}
-    table = agreement_table(result)
+    title = f"# Critic-mismatch verdicts against {Path(args.study).name}: does {args.cfp} end above {args.o2o}?"
+    table = f"{title}\n\n{agreement_table(result)}"
     print(table, end="")
     if args.out is not None:
         out = Path(args.out)
