@@ -44,6 +44,8 @@ cmp_ cube_qcfql cpu_study_cube_qcfql cube_qcfql_control cpu_study_cube_qcfql_con
   cube_qcfql_control/compare_with_study.md
 cmp_ plateau_cube_25demos plateau_study_cube_25demos plateau_cube_25demos_control plateau_study_cube_25demos_control \
   online offline plateau_cube_25demos_control/compare_with_study.md
+cmp_ plateau_cube_25demos_warmup_qloss plateau_warmup_qloss_cube_25demos plateau_cube_25demos plateau_study_cube_25demos \
+  online online plateau_cube_25demos_warmup_qloss/compare_with_study.md
 # the critic-mismatch verdicts on the plateau study's O2O models against its outcome, per verdict basis
 for basis in reference absolute; do
   mkdir -p "$out/critic_mismatch_plateau_cube_25demos/agreement_$basis"
