@@ -140,6 +140,16 @@ def _without_offline_steps(pretrain_config: dict[str, Any]) -> tuple[dict[str, A
     return {**pretrain_config, "kwargs": kwargs}, steps
 
 
+def _finished_phases(pretrained_root: str | Path) -> Iterator[tuple[Path, dict[str, Any]]]:
+    """The finished offline phases under a ``pretrained/`` folder, in name order, with their pretraining configs."""
+    root = Path(pretrained_root)
+    if not root.is_dir():
+        return
+    for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        if has_pretrained_model(folder, folder.name):
+            yield folder, read_json(folder / "pretrain.json").get("pretrain_config", {})
+
+
 def shorter_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path | None:
     """The finished offline phase that ``config``'s offline phase continues, if there is one: the ``pretrained/<key>``
     folder under ``pretrained_root`` whose pretraining config equals ``config``'s but for fewer ``offline_steps``
@@ -151,14 +161,11 @@ def shorter_pretraining(pretrained_root: str | Path, config: RunConfig) -> Path 
     :param config: a run of the pretraining to compute (its grid sets ``offline_steps``)
     """
     mine, steps = _without_offline_steps(config.pretrain_config())
-    root = Path(pretrained_root)
-    if not isinstance(steps, int) or not root.is_dir():
+    if not isinstance(steps, int):
         return None
     best: tuple[int, Path] | None = None
-    for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        if not has_pretrained_model(folder, folder.name):
-            continue
-        theirs, their_steps = _without_offline_steps(read_json(folder / "pretrain.json").get("pretrain_config", {}))
+    for folder, their_config in _finished_phases(pretrained_root):
+        theirs, their_steps = _without_offline_steps(their_config)
         if theirs == mine and isinstance(their_steps, int) and their_steps < steps:
             if best is None or their_steps > best[0]:
                 best = (their_steps, folder)
@@ -190,15 +197,14 @@ def equivalent_pretraining(pretrained_root: str | Path, config: RunConfig) -> Pa
     :param config: a run of the pretraining to compute
     """
     mine = config.pretrain_config()
-    root = Path(pretrained_root)
-    if not root.is_dir():
-        return None
-    for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        if folder.name == config.pretrain_key or not has_pretrained_model(folder, folder.name):
-            continue
-        if same_offline_phase(read_json(folder / "pretrain.json").get("pretrain_config", {}), mine):
-            return folder
-    return None
+    return next(
+        (
+            folder
+            for folder, theirs in _finished_phases(pretrained_root)
+            if folder.name != config.pretrain_key and same_offline_phase(theirs, mine)
+        ),
+        None,
+    )
 
 
 IMPORTED_FILE = "imported.json"
@@ -229,16 +235,17 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
         raise ResultsDirError(f"--pretrained-from {str(source)!r} is not a results directory (no grid.json there)")
     groups = grid.pretrain_groups()
     pretrained = Path(source) / "pretrained"
-    # (source folder, key it takes here): the same key; else the same phase under a key naming fewer online-only
-    # settings; else a shorter offline phase of the same settings, continued here (the equal-updates control)
-    usable: dict[str, tuple[Path, str]] = {}
+    # key it takes here -> source folder: the same key; else the same phase under a key naming fewer online-only
+    # settings; else a shorter offline phase of the same settings, kept under its key and continued here (the
+    # equal-updates control)
+    usable: dict[str, Path] = {}
     for key, runs in groups.items():
         if has_pretrained_model(pretrain_dir(source, key), key):
-            usable[key] = (pretrain_dir(source, key), key)
+            usable[key] = pretrain_dir(source, key)
         elif (same := equivalent_pretraining(pretrained, runs[0])) is not None:
-            usable[key] = (same, key)
+            usable[key] = same
         elif (shorter := shorter_pretraining(pretrained, runs[0])) is not None:
-            usable.setdefault(shorter.name, (shorter, shorter.name))
+            usable.setdefault(shorter.name, shorter)
     if not usable:
         raise ResultsDirError(
             f"--pretrained-from {str(source)!r} holds no finished pretrained model with one of this grid's "
@@ -247,24 +254,23 @@ def import_pretrained(root: str | Path, grid: Grid, source: str | Path) -> list[
         )
     origin = {"from_grid": str(read_json(source / "grid.json").get("name", source.name))}
     copied = []
-    for key, (folder, as_key) in usable.items():
-        target = pretrain_dir(root, as_key)
+    for key, folder in usable.items():
+        target = pretrain_dir(root, key)
         if target.exists():
             continue
-        tmp = target.with_name(f".{as_key}.tmp-{os.getpid()}")
+        tmp = target.with_name(f".{key}.tmp-{os.getpid()}")
         shutil.copytree(folder, tmp, ignore=shutil.ignore_patterns("checkpoints", ".*"))
         # the runs record where their offline phase was computed, so a report does not count its time twice
         imported = dict(origin)
-        if folder.name != as_key:  # the same phase under this grid's key; the source's record is kept beside it
+        if folder.name != key:  # the same phase under this grid's key; the source's record is kept beside it
             os.replace(tmp / "pretrain.json", tmp / "pretrain.source.json")
             record = read_json(tmp / "pretrain.source.json")
-            config = groups[key][0]
-            record.update(config_hash=key, pretrain_key=key, pretrain_config=config.pretrain_config())
+            record.update(config_hash=key, pretrain_key=key, pretrain_config=groups[key][0].pretrain_config())
             write_json(tmp / "pretrain.json", record)
             imported["from_key"] = folder.name
         write_json(tmp / IMPORTED_FILE, imported)
         os.replace(tmp, target)
-        copied.append(as_key)
+        copied.append(key)
     return copied
 
 
