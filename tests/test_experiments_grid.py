@@ -251,6 +251,7 @@ def test_preset_cpu_study_lift() -> None:
         "plateau_study_cube_150k",
         "plateau_study_cube_25demos",
         "plateau_study_cube_25demos_qcfql",
+        "plateau_study_cube_triple_25demos",
     ],
 )
 def test_preset_control_spends_the_study_updates_offline(study_name: str) -> None:
