@@ -1,26 +1,37 @@
-"""The built-in default job: conventional O2O and CFP side by side on a real task, from scratch, on two CPU cores.
+"""The built-in default job: online fine-tuning from the offline plateau against its equal-updates control, on a
+real task, from scratch, on two CPU cores.
 
-``python -m sb3_cfp.quickstart`` (what ``bash scripts/quickstart.sh`` runs):
+``python -m sb3_cfp.quickstart`` (what ``bash scripts/quickstart.sh`` runs) asks the question of ``docs/results.md``
+("does online fine-tuning beat spending the same updates offline?") for one seed:
 
-1. makes the offline data if they are absent (the default, ``--preset cube``: 100 task-directed demonstrations of
+1. makes the offline data if they are absent (the default, ``--preset plateau``: 25 task-directed demonstrations of
    OGBench Cube Double task 1 by the scripted oracle of the ogbench wheel, noise 0.1, synthetic and labelled so;
-   ``--preset lift``: 50 scripted demonstrations of robomimic's Lift task on robosuite, never MH);
-2. trains FQL (conventional O2O: actor and critic offline) and FQL_CFP (Critic-Free Pretraining: the BC flow
-   actor offline, then a fresh critic with a short warm-up) on the same data, with the same budget and seed, in
-   worker processes of one thread each (``--workers``, by default one per algorithm; :mod:`sb3_cfp.parallel`);
-3. evaluates each with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes
-   that start from the same initial states at every evaluation point) after the offline phase, after the CFP
-   warm-up and every ``--eval-freq`` online steps, and prints each evaluation as it lands;
-4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals), ``summary.json`` and, per algorithm,
-   ``evaluations.json``, ``timings.json`` and the model, and ends with a short summary that says whether
-   fine-tuning raised the success rate beyond the 95% intervals, measured from the end of pretraining (for CFP,
-   after its warm-up, so that the warm-up's own effect is not counted as fine-tuning gain).
+   ``--preset cube``: 100 of them; ``--preset lift``: 50 scripted demonstrations of robomimic's Lift task on
+   robosuite, never MH);
+2. with ``--control`` (the ``plateau`` preset's default) pretrains each algorithm once, to the offline plateau
+   measured by the study behind the preset (150k updates of FQL_CFP's behaviour cloning), and keeps that model under
+   ``--out``: a later run with the same settings reuses it and says so. Then, side by side in two worker processes,
+   it fine-tunes the model online (for CFP: a fresh critic and its warm-up first) and continues the same model
+   offline for as many updates as fine-tuning spends (the control);
+   without ``--control`` (``cube``, ``lift``) it trains FQL (conventional O2O: actor and critic offline) and FQL_CFP
+   (Critic-Free Pretraining: the BC flow actor offline, then a fresh critic with a short warm-up) on the same data,
+   with the same budget and seed, one worker process each (``--workers``; :mod:`sb3_cfp.parallel`);
+3. evaluates with the paper's protocol (stochastic policy, success rate over ``--eval-episodes`` episodes that
+   start from the same initial states and draw the same noise at every evaluation point) after the offline phase,
+   after the CFP warm-up, every ``--eval-freq`` online steps and at the end of the control, and prints each
+   evaluation as it lands;
+4. writes ``learning_curve.png`` (success rate with 95% Wilson intervals, the control at the end), ``summary.json``
+   and, per algorithm, ``evaluations.json``, ``control.json``, ``timings.json`` and the models, and ends with a short
+   summary: whether fine-tuning raised the success rate beyond the 95% intervals, measured from the end of
+   pretraining (for CFP, after its warm-up, so that the warm-up's own effect is not counted as fine-tuning gain),
+   and whether it beat its control (an exact McNemar test on the episodes, paired by start state).
 
-It is a demonstration sized for a 2-core CPU (about 10 minutes for ``cube``, the evaluation episodes included;
-25-40 minutes for ``lift``, most of it robosuite steps), not a reproduction of the paper's numbers (those need the
-1M + 1M-step runs of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured studies behind these
-settings. Each worker uses one thread whatever the machine, so a busy core slows the job down proportionally
-instead of by 10x (two multi-threaded torch processes on two cores slow each other 10-40x).
+It is a demonstration sized for a 2-core CPU (``plateau``: about 15 minutes the first time, most of it the 150k
+offline updates, and about 6 minutes once the pretrained model is kept; ``cube``: about 10 minutes; ``lift``: 25-40
+minutes, most of it robosuite steps), not a reproduction of the paper's numbers (those need the 1M + 1M-step runs
+of ``zoo_configs/`` on a GPU); ``docs/results.md`` has the measured studies behind these settings, at 5 seeds. Each
+worker uses one thread whatever the machine, so a busy core slows the job down proportionally instead of by 10x
+(two multi-threaded torch processes on two cores slow each other 10-40x).
 """
 
 from __future__ import annotations
@@ -65,6 +76,9 @@ class Preset:
     :param eval_episodes: episodes per evaluation
     :param env_kwargs: arguments of the env (e.g. its time limit)
     :param noise: oracle noise of ``ogbench-demos`` data
+    :param arms: the algorithms run (RL Zoo keys)
+    :param control: pretrain once, then fine-tune online and run the equal-updates control from the same model
+    :param compile_update: compile the whole update (:class:`~sb3_cfp.common.base.FlowOffPolicyAlgorithm`)
     """
 
     env: str
@@ -80,9 +94,30 @@ class Preset:
     eval_episodes: int
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     noise: float = 0.1
+    arms: tuple[str, ...] = ARMS
+    control: bool = False
+    compile_update: bool = False
 
 
 PRESETS: dict[str, Preset] = {
+    "plateau": Preset(
+        env="cube-double-play-singletask-task1-v0",
+        source="ogbench-demos",
+        episodes=25,
+        alpha=300.0,
+        net_arch=(128, 128),
+        batch_size=128,
+        offline_steps=150_000,
+        warmup_steps=2_000,
+        online_steps=20_000,
+        eval_every=5_000,
+        eval_episodes=50,
+        env_kwargs={"max_episode_steps": 200},
+        noise=0.1,
+        arms=("fql_cfp",),
+        control=True,
+        compile_update=True,
+    ),
     "lift": Preset(
         env="lift-mh-low_dim",
         source="robomimic-scripted",
@@ -112,11 +147,13 @@ PRESETS: dict[str, Preset] = {
         noise=0.1,
     ),
 }
-"""The job's settings, chosen by measurement (``docs/results.md``: the Cube Double and Lift studies)."""
+"""The job's settings, chosen by measurement (``docs/results.md``: ``plateau`` is one seed of the study from the
+offline plateau on 25 demonstrations, ``cube`` and ``lift`` the earlier Cube Double and Lift studies)."""
 
-DEFAULT_PRESET = "cube"
-"""What ``bash scripts/quickstart.sh`` runs: the cheaper simulator (3.2 ms a random-action step
-against robosuite Lift's 10.7 ms, measured side by side on one pinned core; see docs/results.md)."""
+DEFAULT_PRESET = "plateau"
+"""What ``bash scripts/quickstart.sh`` runs: the one study in ``docs/results.md`` that starts from a measured
+offline plateau, where fine-tuning beat its equal-updates control at 5 seeds. Only its CFP arm fits the job's budget:
+FQL's 150k offline updates of actor and critic take about twice as long (``--algo fql fql_cfp`` runs both)."""
 
 
 def ensure_data(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -201,6 +238,7 @@ def build_model(algo: str, settings: dict[str, Any]) -> Any:
         policy_kwargs=dict(net_arch=list(settings["net_arch"]), n_critics=2),
         phase_log_interval=max(1, settings["offline_steps"] // 10),
         seed=settings["seed"],
+        compile_update=settings.get("compile_update", False),
     )
     cls = registry.algorithm_class(algo)
     if cls.paradigm == "cfp":
@@ -208,32 +246,34 @@ def build_model(algo: str, settings: dict[str, Any]) -> Any:
     return cls("MlpPolicy", gym.make(settings["env"], **settings["env_kwargs"]), **kwargs)
 
 
-def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
-    """One worker: train ``algo`` through its phases with evaluations; write its records into ``out/algo``."""
+def _single_threaded() -> None:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
-    import gymnasium as gym
     import torch as th
 
     th.set_num_threads(1)
-    from sb3_cfp.common.callbacks import PhaseCallback, PhaseEvalCallback
 
-    folder = Path(out) / algo
-    folder.mkdir(parents=True, exist_ok=True)
-    env_kwargs = settings["env_kwargs"]
-    model = build_model(algo, settings)
-    evaluation = PhaseEvalCallback(
-        gym.make(settings["env"], **env_kwargs),
+
+def _evaluation(settings: dict[str, Any], log_path: Path | None) -> Any:
+    """The job's evaluation callback: the same episodes (start states and noise) at every point of every arm."""
+    import gymnasium as gym
+
+    from sb3_cfp.common.callbacks import PhaseEvalCallback
+
+    return PhaseEvalCallback(
+        gym.make(settings["env"], **settings["env_kwargs"]),
         n_eval_episodes=settings["eval_episodes"],
         eval_freq=settings["eval_every"],
-        log_path=folder / "evaluations.json",
+        log_path=log_path,
         eval_seed=10_000 + settings["seed"],
     )
-    clock = {"start": time.time()}
+
+
+def _timings(folder: Path, clock: dict[str, float]) -> Any:
+    """A callback that notes the wall time at each phase end and writes ``status.json`` for the parent's progress."""
+    from sb3_cfp.common.callbacks import PhaseCallback
 
     class Timings(PhaseCallback):
-        """Wall time of each phase, and a status file the parent reads for progress."""
-
         def _on_phase_end(self, phase: str) -> bool:
             clock[phase] = time.time()
             return True
@@ -244,19 +284,141 @@ def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
                 (folder / "status.json").write_text(json.dumps(status))
             return True
 
-    timings = Timings()
-    model.learn(settings["online_steps"], callback=[timings, evaluation])
-    clock["end"] = time.time()
-    model.save(folder / "model.zip")
+    return Timings()
+
+
+def _write_timings(folder: Path, name: str, clock: dict[str, float], updates: int) -> None:
     marks = ["start", *(p for p in ("offline", "warmup") if p in clock), "end"]
     phases = {f"{a}->{b}": clock[b] - clock[a] for a, b in zip(marks, marks[1:])}
-    (folder / "timings.json").write_text(
-        json.dumps({"seconds": phases, "total_s": clock["end"] - clock["start"], "updates": model._n_updates})
-    )
+    (folder / name).write_text(json.dumps({"seconds": phases, "total_s": clock["end"] - clock["start"],
+                                           "updates": updates}))  # fmt: skip
 
 
-def _records(out: Path, algo: str) -> list[dict[str, Any]]:
-    path = out / algo / "evaluations.json"
+def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
+    """One worker: train ``algo`` through its phases with evaluations; write its records into ``out/algo``."""
+    _single_threaded()
+    folder = Path(out) / algo
+    folder.mkdir(parents=True, exist_ok=True)
+    model = build_model(algo, settings)
+    evaluation = _evaluation(settings, folder / "evaluations.json")
+    clock = {"start": time.time()}
+    model.learn(settings["online_steps"], callback=[_timings(folder, clock), evaluation])
+    clock["end"] = time.time()
+    model.save(folder / "model.zip")
+    _write_timings(folder, "timings.json", clock, model._n_updates)
+
+
+PRETRAINING_SETTINGS: tuple[str, ...] = (
+    "env", "env_kwargs", "dataset", "dataset_kwargs", "offline_steps", "alpha", "net_arch", "batch_size", "seed",
+    "compile_update",
+)  # fmt: skip
+"""The settings a pretrained model depends on (the online budget and the evaluations do not change it)."""
+
+
+def pretrained_dir(out: Path, algo: str, settings: dict[str, Any]) -> Path:
+    """Where the job keeps ``algo``'s pretrained model for these settings: ``out/algo/pretrained/<key>``, the key a
+    hash of :data:`PRETRAINING_SETTINGS`, so that other settings never overwrite a kept model.
+
+    :param out: the job's output folder
+    :param algo: the arm's RL Zoo key
+    :param settings: the job's settings (see :func:`main`)
+    """
+    import hashlib
+
+    wanted = {"algo": algo, **{k: settings.get(k) for k in PRETRAINING_SETTINGS}}
+    key = hashlib.sha256(json.dumps(wanted, sort_keys=True, default=list).encode()).hexdigest()[:16]
+    return Path(out) / algo / "pretrained" / key
+
+
+def pretrain_arm(algo: str, settings: dict[str, Any], out: str) -> dict[str, Any]:
+    """One worker: the offline phase of ``algo``, saved with its settings (``pretrained.json``, written last: a
+    folder without it is an unfinished phase and is trained again); an earlier run's finished phase is reused.
+
+    :return: ``{"folder": ..., "reused": bool, "wall_s": ...}``
+    """
+    folder = pretrained_dir(Path(out), algo, settings)
+    info = folder / "pretrained.json"
+    if info.is_file():
+        return {"folder": str(folder), "reused": True, "wall_s": json.loads(info.read_text())["wall_s"]}
+    _single_threaded()
+    folder.mkdir(parents=True, exist_ok=True)
+    model = build_model(algo, settings)
+    clock = {"start": time.time()}
+    model.pretrain(callback=[_timings(folder.parent.parent, clock)])
+    clock["end"] = time.time()
+    partial = folder / "model.zip.partial"
+    model.save(partial)
+    partial.replace(folder / "model.zip")
+    wall = clock["end"] - clock["start"]
+    record = {"algo": algo, "settings": {k: settings.get(k) for k in PRETRAINING_SETTINGS},
+              "offline_updates": int(model.offline_updates), "wall_s": wall}  # fmt: skip
+    info.write_text(json.dumps(record, indent=2, default=list))
+    return {"folder": str(folder), "reused": False, "wall_s": wall}
+
+
+def _load_pretrained(folder: Path, settings: dict[str, Any]) -> Any:
+    import gymnasium as gym
+
+    from sb3_cfp import load
+
+    path = folder / "model.zip"
+    try:
+        return load(path, env=gym.make(settings["env"], **settings["env_kwargs"]))
+    except Exception as error:  # a damaged or foreign file: name it, and how to train it again
+        raise RuntimeError(f"the kept pretrained model {path} could not be loaded ({error}); delete {folder} to "
+                           "pretrain it again") from error  # fmt: skip
+
+
+def finetune_arm(algo: str, settings: dict[str, Any], out: str, pretrained: str) -> None:
+    """One worker: evaluate the pretrained model, then fine-tune it online (CFP: its fresh critic and warm-up first);
+    records in ``out/algo`` as :func:`run_arm` writes them."""
+    _single_threaded()
+    folder = Path(out) / algo
+    model = _load_pretrained(Path(pretrained), settings)
+    evaluation = _evaluation(settings, folder / "evaluations.json")
+    model._ensure_logger()
+    evaluation.init_callback(model)
+    evaluation.evaluate("after_offline")
+    clock = {"start": time.time()}
+    model.learn(settings["online_steps"], callback=[_timings(folder, clock), evaluation])
+    clock["end"] = time.time()
+    model.save(folder / "model.zip")
+    _write_timings(folder, "timings.json", clock, model._n_updates)
+
+
+def control_updates(algo: str, settings: dict[str, Any]) -> int:
+    """Offline updates in all of ``algo``'s equal-updates control: the offline phase, plus the warm-up (CFP) and one
+    update per online step that fine-tuning spends.
+
+    :param algo: the arm's RL Zoo key
+    :param settings: the job's settings
+    """
+    from sb3_cfp import registry
+
+    warmup = settings["warmup_steps"] if registry.entry(algo).paradigm == "cfp" else 0
+    return settings["offline_steps"] + warmup + settings["online_steps"]
+
+
+def control_arm(algo: str, settings: dict[str, Any], out: str, pretrained: str) -> None:
+    """One worker: the equal-updates control, the pretrained model continued offline for as many updates as
+    fine-tuning spends (:func:`control_updates`), then one evaluation (``out/algo/control.json``)."""
+    _single_threaded()
+    folder = Path(out) / algo
+    model = _load_pretrained(Path(pretrained), settings)
+    model.extend_offline(control_updates(algo, settings))
+    (folder / "control").mkdir(parents=True, exist_ok=True)
+    clock = {"start": time.time()}
+    model.pretrain(callback=[_timings(folder / "control", clock)])
+    clock["end"] = time.time()
+    evaluation = _evaluation(settings, folder / "control.json")
+    model._ensure_logger()
+    evaluation.init_callback(model)
+    evaluation.evaluate("control")
+    _write_timings(folder, "control_timings.json", clock, model._n_updates)
+
+
+def _records(out: Path, algo: str, name: str = "evaluations.json") -> list[dict[str, Any]]:
+    path = out / algo / name
     try:
         return json.loads(path.read_text()) if path.is_file() else []
     except json.JSONDecodeError:  # a file being replaced right now
@@ -302,11 +464,15 @@ def _counts(record: dict[str, Any]) -> dict[str, Any]:
 
 def summarise(out: Path, arms: tuple[str, ...]) -> dict[str, Any]:
     """Per arm: the success at the end of pretraining (:func:`pretrained_label`: after the warm-up for CFP) and at
-    the end of fine-tuning, with Wilson CIs, and whether the final one is above the first beyond both intervals.
+    the end of fine-tuning, with Wilson CIs, and whether the final one is above the first beyond both intervals;
+    where the arm ran its equal-updates control (``control.json``), the control's success and fine-tuned - control
+    on the same episodes (:func:`~sb3_cfp.common.stats.paired_episodes_test`).
 
     :param out: the job's output folder
     :param arms: the arms' RL Zoo keys
     """
+    from sb3_cfp.common.stats import paired_episodes_test
+
     summary: dict[str, Any] = {}
     for algo in arms:
         records = _records(out, algo)
@@ -325,6 +491,15 @@ def summarise(out: Path, arms: tuple[str, ...]) -> dict[str, Any]:
                 for r in records
             ],
         }  # fmt: skip
+        control = _records(out, algo, "control.json")
+        if control:
+            test = paired_episodes_test(records[-1]["successes"], control[-1]["successes"])
+            summary[algo]["control"] = {**_counts(control[-1]), "offline_updates": control[-1]["offline_updates"]}
+            summary[algo]["fine_tuned_minus_control"] = {
+                "successes": final["successes"] - summary[algo]["control"]["successes"],
+                "fine_tuned_only": test["first_only"], "control_only": test["second_only"], "p_value": test["p_value"],
+                "beat_control": final["successes"] > summary[algo]["control"]["successes"] and test["p_value"] < 0.05,
+            }  # fmt: skip
     return summary
 
 
@@ -354,6 +529,12 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
         for r in offline:
             ax.plot([0], [np.mean(r["successes"])], marker="o", markerfacecolor="none", markersize=9,
                     color=colors.get(algo), linestyle="none")  # fmt: skip
+        for r in _records(out, algo, "control.json"):
+            k, n = int(sum(r["successes"])), len(r["successes"])
+            low, high = wilson_interval(k, n)
+            ax.errorbar([steps[-1]], [k / n], yerr=[[k / n - low], [high - k / n]], marker="s", markersize=8,
+                        capsize=4, color=colors.get(algo), markerfacecolor="white", linestyle="none",
+                        label=f"{names.get(algo, algo)}: control, {r['offline_updates']} offline updates")  # fmt: skip
     ax.set_xlabel("online environment steps (0: after offline pretraining; CFP: after its warm-up)")
     ax.set_ylabel("success rate (95% Wilson CI)")
     ax.set_ylim(-0.02, 1.02)
@@ -413,9 +594,19 @@ def build_parser() -> argparse.ArgumentParser:
     per_preset("--env-kwargs", dest="env_kwargs", text="env arguments, as RL Zoo's", nargs="+", action=StoreDict,
                metavar="KEY:VALUE")  # fmt: skip
     algos = ["fql", "fql_cfp", "qcfql", "qcfql_cfp"]
-    arms = parser.add_argument("--algo", dest="arms", nargs="+", default=list(ARMS), choices=algos, metavar="ALGO",
-                               help=f"the algorithms compared, of {', '.join(algos)}")  # fmt: skip
+    arms = parser.add_argument("--algo", dest="arms", nargs="+", default=None, choices=algos, metavar="ALGO",
+                               help=f"the algorithms run, of {', '.join(algos)} (default: the preset's; "
+                                    f"{_preset_defaults('arms')})")  # fmt: skip
     add_deprecated(parser, "--arms", arms)
+    per_preset("--control", dest="control", action=argparse.BooleanOptionalAction,
+               text="pretrain once, then fine-tune online and continue the same model offline for as many updates "
+                    "(the equal-updates control), side by side")  # fmt: skip
+    per_preset(
+        "--compile-update",
+        dest="compile_update",
+        action=argparse.BooleanOptionalAction,
+        text="compile the whole update (pays at 150k updates, not at a few thousand)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the data, the models and the evaluations")
     workers = parser.add_argument("--workers", type=int, default=len(ARMS), metavar="N",
                                   help="algorithms trained at once, one single-threaded process each")  # fmt: skip
@@ -445,28 +636,33 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "offline_steps": args.offline_steps, "warmup_steps": args.warmup_steps, "online_steps": args.online_steps,
         "eval_every": args.eval_every, "eval_episodes": args.eval_episodes, "alpha": args.alpha,
         "net_arch": tuple(args.net_arch), "batch_size": args.batch_size, "seed": args.seed,
+        "compile_update": bool(args.compile_update),
     }  # fmt: skip
     arms = tuple(args.arms)
+    at_once = "one after the other" if args.workers == 1 else f"{args.workers} at once, one thread each"
     print(
         f"[train] {' and '.join(arms)} on {args.env}: {args.offline_steps} offline updates, {args.warmup_steps} "
         f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "
-        f"point; {'one after the other' if args.workers == 1 else f'{args.workers} at once, one thread each'}"
+        f"point; {at_once}"
     )
-    shown: dict[str, int] = {algo: 0 for algo in arms}
-    last_status = 0.0
-    with process_pool(args.workers) as pool:  # one single-threaded process per algorithm, ended with this one
-        futures = {pool.submit(run_arm, algo, settings, str(args.out)): algo for algo in arms}
-        running = set(futures)
-        while running:
-            finished, running = wait(running, timeout=2.0, return_when=FIRST_COMPLETED)
-            _print_new_evaluations(args.out, arms, shown, start)
-            if time.time() - last_status > 60:
-                last_status = time.time()
-                _print_status(args.out, arms, start)
-            for future in finished:
-                error = future.exception()
-                if error is not None:  # the other workers are stopped on the way out of the pool
-                    raise RuntimeError(f"the {futures[future]} worker failed: {error!r}") from error
+    progress = _Progress(args.out, arms, start)
+    with process_pool(args.workers) as pool:  # single-threaded worker processes, ended with this one
+        if not args.control:
+            progress.wait({pool.submit(run_arm, algo, settings, str(args.out)): algo for algo in arms})
+        else:
+            pretrained = progress.wait(
+                {pool.submit(pretrain_arm, algo, settings, str(args.out)): f"{algo} pretraining" for algo in arms}
+            )
+            tasks = {}
+            for algo in arms:
+                kept = pretrained[f"{algo} pretraining"]
+                how = "kept from an earlier run with these settings" if kept["reused"] else "trained now"
+                print(f"[pretrained] {algo}: {args.offline_steps} offline updates {how} ({kept['wall_s']:.0f} s), "
+                      f"in {kept['folder']}; fine-tuning it online and, side by side, the control: the same model "
+                      f"continued to {control_updates(algo, settings)} offline updates", flush=True)  # fmt: skip
+                tasks[pool.submit(finetune_arm, algo, settings, str(args.out), kept["folder"])] = f"{algo} fine-tuning"
+                tasks[pool.submit(control_arm, algo, settings, str(args.out), kept["folder"])] = f"{algo} control"
+            progress.wait(tasks)
     summary = summarise(args.out, arms)
     data = describe_data(args.source, args.episodes, args.noise)
     curve = plot(args.out, arms, f"{' vs '.join(arms)} on {args.env}\nfrom {data}")
@@ -482,34 +678,79 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         where = "after the warm-up" if a["label"] == "after_warmup" else "after pretraining"
         print(f"  {algo:<8} {where} {before} -> after {f['online_steps']} online steps {after} "
               f"{_ci(f['ci95'])}: {verdict}")  # fmt: skip
+        if "control" in row:
+            c, d = row["control"], row["fine_tuned_minus_control"]
+            outcome = "beat its control" if d["beat_control"] else "did not beat its control"
+            print(f"  {'':<8} control ({c['offline_updates']} offline updates, no online data) {c['successes']}/"
+                  f"{c['episodes']} {_ci(c['ci95'])}: fine-tuned - control {d['successes']:+d} episodes "
+                  f"({d['fine_tuned_only']} solved only fine-tuned, {d['control_only']} only by the control; exact "
+                  f"McNemar p = {d['p_value']:.3f}): fine-tuning {outcome}")  # fmt: skip
     print(f"  curve: {curve}")
-    print("  A rise during fine-tuning can come from the online data or from the extra updates alone: the control in "
-          "docs/results.md spends the same updates on the offline data only.")  # fmt: skip
+    if not args.control:
+        print("  A rise during fine-tuning can come from the online data or from the extra updates alone: --control "
+              "(the plateau preset) runs the control, the same updates on the offline data only.")  # fmt: skip
+    print("  One seed; docs/results.md has the studies behind the presets at 5 seeds.")
     return summary
 
 
-def _print_new_evaluations(out: Path, arms: tuple[str, ...], shown: dict[str, int], start: float) -> None:
-    """Print the evaluations written since the last call (``shown``: how many of each arm were printed)."""
-    for algo in arms:
-        records = _records(out, algo)
-        for record in records[shown[algo] :]:
-            print(f"[eval {time.time() - start:5.0f} s] {algo:<8} {record['label']:<14} "
-                  f"online step {record['num_timesteps']:>6}: success {_describe(record)}", flush=True)  # fmt: skip
-        shown[algo] = len(records)
+RECORD_FILES: tuple[str, ...] = ("evaluations.json", "control.json", "timings.json", "control_timings.json",
+                                 "status.json", "control/status.json")  # fmt: skip
+"""An arm's records of one run, under ``out/algo`` (a new run in the same folder replaces them)."""
 
 
-def _print_status(out: Path, arms: tuple[str, ...], start: float) -> None:
-    """Print each arm's phase and counters from the status file its worker writes."""
-    for algo in arms:
-        status = out / algo / "status.json"
-        if not status.is_file():
-            continue
-        try:
-            s = json.loads(status.read_text())
-        except json.JSONDecodeError:  # a file being replaced right now
-            continue
-        print(f"[train {time.time() - start:5.0f} s] {algo:<8} phase {s['phase']}, {s['updates']} updates, "
-              f"{s['steps']} online steps", flush=True)  # fmt: skip
+class _Progress:
+    """Prints the workers' evaluations as they land and their phase once a minute, while waiting for their tasks."""
+
+    def __init__(self, out: Path, arms: tuple[str, ...], start: float) -> None:
+        self.out, self.arms, self.start = out, arms, start
+        self.shown: dict[tuple[str, str], int] = {}
+        self.last_status = 0.0
+        old = [out / algo / name for algo in arms for name in RECORD_FILES if (out / algo / name).is_file()]
+        if old:
+            print(f"[out] replacing the records of an earlier run in {out}")
+            for path in old:
+                path.unlink()
+
+    def wait(self, futures: dict[Any, str]) -> dict[str, Any]:
+        """Wait for every task; return their results by name. A failed task stops the job with its name.
+
+        :param futures: the submitted tasks and their names
+        """
+        running = set(futures)
+        while running:
+            finished, running = wait(running, timeout=2.0, return_when=FIRST_COMPLETED)
+            self.print_evaluations()
+            if time.time() - self.last_status > 60:
+                self.last_status = time.time()
+                self.print_status()
+            for future in finished:
+                error = future.exception()
+                if error is not None:  # the other workers are stopped on the way out of the pool
+                    raise RuntimeError(f"the {futures[future]} worker failed: {error!r}") from error
+        return {name: future.result() for future, name in futures.items()}
+
+    def print_evaluations(self) -> None:
+        """Print the evaluations written since the last call."""
+        for algo in self.arms:
+            for name in ("evaluations.json", "control.json"):
+                records = _records(self.out, algo, name)
+                for record in records[self.shown.get((algo, name), 0) :]:
+                    where = (f"after {record['offline_updates']} offline updates" if name == "control.json"
+                             else f"online step {record['num_timesteps']:>6}")  # fmt: skip
+                    print(f"[eval {time.time() - self.start:5.0f} s] {algo:<8} {record['label']:<14} {where}: "
+                          f"success {_describe(record)}", flush=True)  # fmt: skip
+                self.shown[algo, name] = len(records)
+
+    def print_status(self) -> None:
+        """Print each worker's phase and counters from the status file it writes."""
+        for algo in self.arms:
+            for name, who in (("status.json", algo), ("control/status.json", f"{algo} control")):
+                try:
+                    s = json.loads((self.out / algo / name).read_text())
+                except (FileNotFoundError, json.JSONDecodeError):  # not started, or being replaced right now
+                    continue
+                print(f"[train {time.time() - self.start:5.0f} s] {who:<8} phase {s['phase']}, {s['updates']} "
+                      f"updates, {s['steps']} online steps", flush=True)  # fmt: skip
 
 
 def run_cli(argv: list[str] | None = None) -> int:

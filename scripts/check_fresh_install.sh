@@ -9,7 +9,7 @@
 # SB3_CFP_TORCH_INDEX is passed through (scripts/install_torch.sh). KEEP=1 keeps the temporary directory.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-TINY=(--episodes 4 --offline-steps 50 --warmup-steps 20 --online-steps 400 --eval-every 200 --eval-episodes 2
+TINY=(--num-episodes 4 --offline-steps 50 --warmup-steps 20 -n 400 --eval-freq 200 --eval-episodes 2
   --batch-size 16 --net-arch 16 16)
 
 if [ "${SB3_CFP_IN_NAMESPACE:-}" != "1" ]; then
@@ -51,7 +51,7 @@ if grep -n -i -E "warn|error" <<<"$job"; then
   echo "check_fresh_install.sh: the job's output has the warnings above" >&2
   exit 1
 fi
-for file in summary.json learning_curve.png fql/model.zip fql_cfp/model.zip; do
+for file in summary.json learning_curve.png fql_cfp/model.zip fql_cfp/control.json; do
   test -s "results/quickstart/$file" || { echo "check_fresh_install.sh: no results/quickstart/$file" >&2; exit 1; }
 done
 echo "check_fresh_install.sh: OK (fresh clone, fresh .venv, no libEGL, no MUJOCO_GL, no warnings)"

@@ -1,5 +1,6 @@
-"""The README's main job, at a tiny budget: both arms through all phases, every evaluation point, the curve, the
-summary, and an offline phase that changed the actor."""
+"""The README's main job, at a tiny budget: the default (pretrain once, then fine-tuning and its equal-updates
+control side by side, the pretrained model kept for the next run) and the two-arm job, every evaluation point, the
+curve, the summary, and an offline phase that changed the actor."""
 
 from __future__ import annotations
 
@@ -10,7 +11,78 @@ import torch as th
 from helpers import assert_readable, record_saved_figures
 
 import sb3_cfp
-from sb3_cfp.quickstart import build_model, build_parser, curve_records, describe_data, main, summarise
+from sb3_cfp.quickstart import (
+    DEFAULT_PRESET,
+    PRESETS,
+    build_model,
+    build_parser,
+    curve_records,
+    describe_data,
+    main,
+    pretrained_dir,
+    summarise,
+)
+
+
+def test_default_job_is_the_plateau_study_with_its_control() -> None:
+    preset = PRESETS[DEFAULT_PRESET]
+    assert DEFAULT_PRESET == "plateau" and preset.control and preset.arms == ("fql_cfp",)
+    # one seed of experiments/plateau_study_cube_25demos.yml and its control
+    budget = (preset.episodes, preset.offline_steps, preset.warmup_steps, preset.online_steps)
+    assert budget == (25, 150_000, 2_000, 20_000) and preset.alpha == 300 and preset.net_arch == (128, 128)
+    assert preset.env == "cube-double-play-singletask-task1-v0" and preset.env_kwargs == {"max_episode_steps": 200}
+
+
+def test_quickstart_control_tiny(ogbench_data_dir, tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "qs"
+    figures = record_saved_figures(monkeypatch)
+    argv = [
+        "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
+        "--offline-steps", "6", "--warmup-steps", "2", "-n", "4", "--eval-freq", "2", "--eval-episodes", "3",
+        "--net-arch", "16", "--batch-size", "8", "--alpha", "10", "--env-kwargs", "max_episode_steps:5",
+        "--control", "--no-compile-update", "--algo", "fql", "fql_cfp", "--out", str(out),
+    ]  # fmt: skip
+    summary = main(argv)
+    assert capsys.readouterr().out.count("trained now") == 2
+    labels = {
+        "fql": ["after_offline", "online", "online"],
+        "fql_cfp": ["after_offline", "after_warmup", "online", "online"],
+    }
+    updates = {"fql": 6 + 4, "fql_cfp": 6 + 2 + 4}  # the control spends fine-tuning's updates offline
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    for algo, expected in labels.items():
+        records = json.loads((out / algo / "evaluations.json").read_text())
+        assert [r["label"] for r in records] == expected and records[0]["offline_updates"] == 6
+        assert [r["num_timesteps"] for r in records][-2:] == [2, 4]
+        control = json.loads((out / algo / "control.json").read_text())
+        assert [(r["label"], r["offline_updates"], r["num_timesteps"]) for r in control] == [
+            ("control", updates[algo], 0)
+        ]
+        assert len(control[0]["successes"]) == 3
+        row = summary[algo]
+        assert row["control"]["offline_updates"] == updates[algo] and row["control"]["episodes"] == 3
+        diff = row["fine_tuned_minus_control"]
+        assert diff["successes"] == row["final"]["successes"] - row["control"]["successes"]
+        assert 0 <= diff["p_value"] <= 1 and isinstance(diff["beat_control"], bool)
+        # the kept model is the end of the offline phase, and that phase changed the actor
+        kept = sb3_cfp.load(pretrained_dir(out, algo, settings) / "model.zip")
+        assert kept.offline_updates == 6 and kept.num_timesteps == 0
+        initial = build_model(algo, settings)
+        for a, b in zip(initial.policy.actor_bc_flow.parameters(), kept.policy.actor_bc_flow.parameters()):
+            assert a.shape == b.shape and not th.equal(a, b)
+    assert (out / "learning_curve.png").stat().st_size > 5000
+    assert_readable(figures, 1)
+    # a second run with the same settings keeps the pretrained models and gives the same episodes
+    kept_files = {algo: pretrained_dir(out, algo, settings) / "model.zip" for algo in labels}
+    mtimes = {algo: path.stat().st_mtime_ns for algo, path in kept_files.items()}
+    again = main(argv)
+    text = capsys.readouterr().out
+    assert text.count("kept from an earlier run with these settings") == 2 and "trained now" not in text
+    assert "replacing the records of an earlier run" in text
+    assert {algo: path.stat().st_mtime_ns for algo, path in kept_files.items()} == mtimes
+    for algo in labels:
+        assert again[algo]["evaluations"] == summary[algo]["evaluations"]
+        assert again[algo]["control"] == summary[algo]["control"]
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path, monkeypatch) -> None:
@@ -21,7 +93,7 @@ def test_quickstart_tiny(ogbench_data_dir, tmp_path, monkeypatch) -> None:
             "--source", "ogbench", "--env", "cube-double-play-singletask-task2-v0", "--data-dir", str(ogbench_data_dir),
             "--offline-steps", "6", "--warmup-steps", "2", "-n", "4", "--eval-freq", "2",
             "--eval-episodes", "2", "--net-arch", "16", "--batch-size", "8", "--alpha", "10",
-            "--env-kwargs", "max_episode_steps:5", "--out", str(out),
+            "--env-kwargs", "max_episode_steps:5", "--no-control", "--algo", "fql", "fql_cfp", "--out", str(out),
         ]
     )  # fmt: skip
     labels = {
