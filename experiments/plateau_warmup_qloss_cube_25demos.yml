@@ -8,7 +8,7 @@
 #       --out results/plateau_warmup_qloss_cube_25demos --workers 2 \
 #       --pretrained-from results/plateau_probe_cube_25demos
 #   python -m sb3_cfp.experiments report results/plateau_warmup_qloss_cube_25demos \
-#       --out docs/results/plateau_warmup_qloss_cube_25demos
+#       --out docs/results/plateau_cube_25demos_warmup_qloss
 name: plateau_warmup_qloss_cube_25demos
 algorithms: [fql_cfp]
 envs: [cube-double-play-singletask-task1-v0]

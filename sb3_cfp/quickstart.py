@@ -288,10 +288,13 @@ def _timings(folder: Path, clock: dict[str, float]) -> Any:
 
 
 def _write_timings(folder: Path, name: str, clock: dict[str, float], updates: int) -> None:
+    """Write the phases' wall times; the worker is done, so its status file (read for progress) goes."""
     marks = ["start", *(p for p in ("offline", "warmup") if p in clock), "end"]
     phases = {f"{a}->{b}": clock[b] - clock[a] for a, b in zip(marks, marks[1:])}
     (folder / name).write_text(json.dumps({"seconds": phases, "total_s": clock["end"] - clock["start"],
                                            "updates": updates}))  # fmt: skip
+    status = folder / ("control" if name.startswith("control") else "") / "status.json"
+    status.unlink(missing_ok=True)
 
 
 def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
@@ -353,6 +356,7 @@ def pretrain_arm(algo: str, settings: dict[str, Any], out: str) -> dict[str, Any
     record = {"algo": algo, "settings": {k: settings.get(k) for k in PRETRAINING_SETTINGS},
               "offline_updates": int(model.offline_updates), "wall_s": wall}  # fmt: skip
     info.write_text(json.dumps(record, indent=2, default=list))
+    (folder.parent.parent / "status.json").unlink(missing_ok=True)
     return {"folder": str(folder), "reused": False, "wall_s": wall}
 
 
@@ -528,11 +532,13 @@ def plot(out: Path, arms: tuple[str, ...], title: str) -> Path:
         ax.fill_between(steps, cis[:, 0], cis[:, 1], color=colors.get(algo), alpha=0.18)
         for r in offline:
             ax.plot([0], [np.mean(r["successes"])], marker="o", markerfacecolor="none", markersize=9,
-                    color=colors.get(algo), linestyle="none")  # fmt: skip
+                    color=colors.get(algo), linestyle="none", label=f"{names.get(algo, algo)}: after offline, "
+                    "before the warm-up")  # fmt: skip
         for r in _records(out, algo, "control.json"):
             k, n = int(sum(r["successes"])), len(r["successes"])
             low, high = wilson_interval(k, n)
-            ax.errorbar([steps[-1]], [k / n], yerr=[[k / n - low], [high - k / n]], marker="s", markersize=8,
+            beside = steps[-1] * 1.02 + 1  # beside the final point, so that neither interval hides the other
+            ax.errorbar([beside], [k / n], yerr=[[k / n - low], [high - k / n]], marker="s", markersize=8,
                         capsize=4, color=colors.get(algo), markerfacecolor="white", linestyle="none",
                         label=f"{names.get(algo, algo)}: control, {r['offline_updates']} offline updates")  # fmt: skip
     ax.set_xlabel("online environment steps (0: after offline pretraining; CFP: after its warm-up)")
@@ -640,6 +646,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }  # fmt: skip
     arms = tuple(args.arms)
     at_once = "one after the other" if args.workers == 1 else f"{args.workers} at once, one thread each"
+    if args.control:
+        at_once = f"pretrained once, then fine-tuning and its equal-updates control {at_once}"
     print(
         f"[train] {' and '.join(arms)} on {args.env}: {args.offline_steps} offline updates, {args.warmup_steps} "
         f"warm-up updates (CFP), {args.online_steps} online steps; {args.eval_episodes} evaluation episodes per "

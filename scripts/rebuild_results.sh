@@ -46,6 +46,10 @@ cmp_ plateau_cube_25demos plateau_study_cube_25demos plateau_cube_25demos_contro
   online offline plateau_cube_25demos_control/compare_with_study.md
 cmp_ plateau_cube_25demos_warmup_qloss plateau_warmup_qloss_cube_25demos plateau_cube_25demos plateau_study_cube_25demos \
   online online plateau_cube_25demos_warmup_qloss/compare_with_study.md
+cmp_ plateau_cube_25demos_warmup_steps plateau_warmup_steps_cube_25demos plateau_cube_25demos plateau_study_cube_25demos \
+  online online plateau_cube_25demos_warmup_steps/compare_with_study.md
+cmp_ plateau_cube_25demos_warmup_steps plateau_warmup_steps_cube_25demos plateau_cube_25demos plateau_study_cube_25demos \
+  start start plateau_cube_25demos_warmup_steps/compare_with_study_after_warmup.md
 # the critic-mismatch verdicts on the plateau study's O2O models against its outcome, per verdict basis
 for basis in reference absolute; do
   mkdir -p "$out/critic_mismatch_plateau_cube_25demos/agreement_$basis"

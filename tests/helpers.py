@@ -178,11 +178,18 @@ STEPS = [0, 100, 200]
 
 
 def fake_results(
-    root: Path, seeds: list[int], rng: np.random.Generator, skip: tuple[str, ...] = (), steps: list[int] = STEPS
+    root: Path,
+    seeds: list[int],
+    rng: np.random.Generator,
+    skip: tuple[str, ...] = (),
+    steps: list[int] = STEPS,
+    algorithm_overrides: dict | None = None,
 ) -> dict:
     """A results directory of 2 algorithms x 3 tasks x seeds with random success rates; returns them by run id.
-    ``steps``: the online steps of the evaluations (``[0, 1]``: an offline-only control)."""
-    grid = load_grid({"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds})
+    ``steps``: the online steps of the evaluations (``[0, 1]``: an offline-only control); ``algorithm_overrides``:
+    the grid's (a list of values makes a setting per value, as in an ablation grid)."""
+    spec = {"name": "fake", "algorithms": ["fql", "fql_cfp"], "envs": TASKS, "seeds": seeds}
+    grid = load_grid({**spec, "algorithm_overrides": algorithm_overrides} if algorithm_overrides else spec)
     claim(root, grid)
     truth = {}
     for run in grid.runs:

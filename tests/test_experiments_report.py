@@ -220,6 +220,25 @@ def test_compare_pairs_the_seeds_two_grids_share(tmp_path: Path) -> None:
         compare_results(tmp_path / "study", tmp_path / "control", "online@ten")
 
 
+def test_compare_sets_an_ablation_setting_against_the_study_method(tmp_path: Path) -> None:
+    from sb3_cfp.experiments.report import compare_results, compare_table
+
+    fake_results(tmp_path / "study", [0, 1, 2], np.random.default_rng(8))
+    sweep = {"fql_cfp": {"warmup_steps": [0, 850]}}
+    ablation = fake_results(tmp_path / "ablation", [0, 1, 2], np.random.default_rng(9), algorithm_overrides=sweep)
+    comparison = compare_results(tmp_path / "ablation", tmp_path / "study", "start", "start", reps=100)
+    rows = {(r["method"], r["task"]): r for r in comparison["rows"]}
+    assert {m for m, _ in rows} == {"fql", "fql_cfp [warmup_steps=0]", "fql_cfp [warmup_steps=850]"}
+    row = rows["fql_cfp [warmup_steps=0]", TASKS[1]]
+    assert row["b_method"] == "fql_cfp" and "b_method" not in rows["fql", TASKS[1]]
+    mine = [r for r in ablation.values() if r["setting_label"] == "warmup_steps=0" and r["env_id"] == TASKS[1]]
+    assert row["a"] == [r["evaluations"][1]["success_rate"] for r in sorted(mine, key=lambda r: r["seed"])]
+    assert "| FQL-CFP [warmup_steps=0] vs FQL-CFP |" in compare_table(comparison)
+    # the other way round B has two fql_cfp methods: no single counterpart, so only fql pairs
+    back = compare_results(tmp_path / "study", tmp_path / "ablation", reps=100)
+    assert {r["method"] for r in back["rows"]} == {"fql"}
+
+
 def test_a_one_seed_report_says_it_has_no_confidence_intervals(tmp_path: Path, capsys) -> None:
     from sb3_cfp.experiments.__main__ import main
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_cfp.experiments.report.records import RunRecord, load_results, method_header
+from sb3_cfp.experiments.report.records import Results, RunRecord, load_results, method_header
 from sb3_cfp.experiments.report.stats import (
     DEFAULT_REPS,
     DEFAULT_SEED,
@@ -74,6 +74,10 @@ def compare_results(
     spends the same updates on the offline data alone (``field_b="offline"``), seed by seed: each seed's two runs
     share their first offline updates, so the difference is paired.
 
+    A method of A that B lacks (a setting of an ablation grid, e.g. ``fql_cfp [warmup_steps=0]``) is set against
+    B's method of the same algorithm when B has exactly one (the study's setting the ablation varies); the row
+    names it (``b_method``).
+
     :param a_dir: results directory of grid A
     :param b_dir: results directory of grid B
     :param field_a: the number of A's runs (one of :data:`COMPARE_FIELDS`)
@@ -87,8 +91,9 @@ def compare_results(
     a, b = load_results(a_dir), load_results(b_dir)
     rows = []
     for method in a.methods():
+        method_b = _counterpart(method, a, b)
         for task in a.tasks():
-            runs_b = {r.seed: r for r in b.select(method, task)}
+            runs_b = {r.seed: r for r in b.select(method_b, task)} if method_b is not None else {}
             pairs = [(r, runs_b[r.seed]) for r in a.select(method, task) if r.seed in runs_b]
             if not pairs:
                 continue
@@ -106,6 +111,7 @@ def compare_results(
                     "b_mean": mean_interval(vb, reps, seed),
                     "difference": {"mean": diff, "ci": ci},
                     "a_higher": int((va > vb).sum()),
+                    **({} if method_b == method else {"b_method": method_b}),
                 }
             )
     if not rows:
@@ -116,6 +122,15 @@ def compare_results(
         "bootstrap": {"reps": reps, "seed": seed, "method": "percentile, over seeds"},
         "rows": rows,
     }
+
+
+def _counterpart(method: str, a: Results, b: Results) -> str | None:
+    """B's method to set against A's ``method``: the same one, or else B's only method of the same algorithm."""
+    if method in b.methods():
+        return method
+    algo = next(r.algo for r in a.runs if r.method == method)
+    same_algo = sorted({r.method for r in b.runs if r.algo == algo})
+    return same_algo[0] if len(same_algo) == 1 else None
 
 
 def compare_too_few_seeds(comparison: dict[str, Any]) -> str | None:
@@ -148,7 +163,7 @@ def compare_table(comparison: dict[str, Any]) -> str:
     ]
     rows = [
         [
-            method_header(r["method"]),
+            method_header(r["method"]) + (f" vs {method_header(r['b_method'])}" if "b_method" in r else ""),
             r["task"],
             str(len(r["seeds"])),
             cell(r["a_mean"]),
