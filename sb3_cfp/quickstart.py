@@ -99,21 +99,29 @@ class Preset:
     compile_update: bool = False
 
 
+_CUBE = Preset(
+    env="cube-double-play-singletask-task1-v0",
+    source="ogbench-demos",
+    episodes=100,
+    alpha=300.0,
+    net_arch=(128, 128),
+    batch_size=128,
+    offline_steps=5_000,
+    warmup_steps=2_000,
+    online_steps=10_000,
+    eval_every=5_000,
+    eval_episodes=50,
+    env_kwargs={"max_episode_steps": 200},
+    noise=0.1,
+)
+"""100 demonstrations, 5k offline updates, FQL and FQL_CFP side by side: the first Cube Double study's settings."""
+
 PRESETS: dict[str, Preset] = {
-    "plateau": Preset(
-        env="cube-double-play-singletask-task1-v0",
-        source="ogbench-demos",
+    "plateau": dataclasses.replace(
+        _CUBE,
         episodes=25,
-        alpha=300.0,
-        net_arch=(128, 128),
-        batch_size=128,
         offline_steps=150_000,
-        warmup_steps=2_000,
         online_steps=20_000,
-        eval_every=5_000,
-        eval_episodes=50,
-        env_kwargs={"max_episode_steps": 200},
-        noise=0.1,
         arms=("fql_cfp",),
         control=True,
         compile_update=True,
@@ -131,21 +139,7 @@ PRESETS: dict[str, Preset] = {
         eval_every=10_000,
         eval_episodes=50,
     ),
-    "cube": Preset(
-        env="cube-double-play-singletask-task1-v0",
-        source="ogbench-demos",
-        episodes=100,
-        alpha=300.0,
-        net_arch=(128, 128),
-        batch_size=128,
-        offline_steps=5_000,
-        warmup_steps=2_000,
-        online_steps=10_000,
-        eval_every=5_000,
-        eval_episodes=50,
-        env_kwargs={"max_episode_steps": 200},
-        noise=0.1,
-    ),
+    "cube": _CUBE,
 }
 """The job's settings, chosen by measurement (``docs/results.md``: ``plateau`` is one seed of the study from the
 offline plateau on 25 demonstrations, ``cube`` and ``lift`` the earlier Cube Double and Lift studies)."""
