@@ -274,6 +274,7 @@ def test_preset_control_spends_the_study_updates_offline(study_name: str) -> Non
         ("plateau_probe_cube_25demos", "plateau_study_cube_25demos"),
         ("plateau_probe_cube_25demos", "plateau_warmup_steps_cube_25demos"),
         ("plateau_probe_cube_25demos", "plateau_warmup_qloss_cube_25demos"),
+        ("plateau_study_cube_25demos_qcfql", "plateau_warmup_qloss_cube_25demos_qcfql"),
     ],
 )
 def test_plateau_study_starts_from_its_probe_models(probe_name: str, study_name: str) -> None:
