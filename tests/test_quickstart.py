@@ -83,6 +83,10 @@ def test_quickstart_control_tiny(ogbench_data_dir, tmp_path, monkeypatch, capsys
     for algo in labels:
         assert again[algo]["evaluations"] == summary[algo]["evaluations"]
         assert again[algo]["control"] == summary[algo]["control"]
+    # a damaged kept model is named, with what to do, instead of being trained over or loaded half
+    kept_files["fql_cfp"].write_bytes(kept_files["fql_cfp"].read_bytes()[:100])
+    with pytest.raises(RuntimeError, match="fql_cfp (fine-tuning|control) worker failed.*could not be loaded.*delete"):
+        main([*argv[: argv.index("--algo")], "--algo", "fql_cfp", "--out", str(out)])
 
 
 def test_quickstart_tiny(ogbench_data_dir, tmp_path, monkeypatch) -> None:
