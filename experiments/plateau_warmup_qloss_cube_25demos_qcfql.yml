@@ -2,8 +2,8 @@
 # (experiments/plateau_study_cube_25demos_qcfql.yml): QCFQL-CFP from that grid's 150k-update models, with the actor
 # kept on its offline objective (behaviour cloning and distillation, no Q-term) during the 2k-update warm-up of its
 # fresh critic, the study's settings otherwise. Why: in every QCFQL-CFP run so far the warm-up with the Q-loss took
-# success far below the pretrained actor's (the study's seed 0: 40 -> 10 of 50; the 5k-update Cube Double study:
-# 1-8 -> 0-2 of 50), while for FQL-CFP the Q-loss made no difference
+# success below the pretrained actor's (the study's seeds 0 and 1: 40 -> 10 and 38 -> 30 of 50; the 5k-update Cube
+# Double study: 1-8 -> 0-2 of 50), while for FQL-CFP the Q-loss made no difference
 # (experiments/plateau_warmup_qloss_cube_25demos.yml). One offline phase per seed, imported from the study.
 #
 #   python -m sb3_cfp.experiments run experiments/plateau_warmup_qloss_cube_25demos_qcfql.yml \
