@@ -281,14 +281,14 @@ def _timings(folder: Path, clock: dict[str, float]) -> Any:
     return Timings()
 
 
-def _write_timings(folder: Path, name: str, clock: dict[str, float], updates: int) -> None:
-    """Write the phases' wall times; the worker is done, so its status file (read for progress) goes."""
+def _write_timings(folder: Path, name: str, clock: dict[str, float], updates: int, status_dir: Path) -> None:
+    """Write the phases' wall times; the worker is done, so its status file in ``status_dir`` (read for progress)
+    goes."""
     marks = ["start", *(p for p in ("offline", "warmup") if p in clock), "end"]
     phases = {f"{a}->{b}": clock[b] - clock[a] for a, b in zip(marks, marks[1:])}
     (folder / name).write_text(json.dumps({"seconds": phases, "total_s": clock["end"] - clock["start"],
                                            "updates": updates}))  # fmt: skip
-    status = folder / ("control" if name.startswith("control") else "") / "status.json"
-    status.unlink(missing_ok=True)
+    (status_dir / "status.json").unlink(missing_ok=True)
 
 
 def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
@@ -302,7 +302,7 @@ def run_arm(algo: str, settings: dict[str, Any], out: str) -> None:
     model.learn(settings["online_steps"], callback=[_timings(folder, clock), evaluation])
     clock["end"] = time.time()
     model.save(folder / "model.zip")
-    _write_timings(folder, "timings.json", clock, model._n_updates)
+    _write_timings(folder, "timings.json", clock, model._n_updates, folder)
 
 
 PRETRAINING_SETTINGS: tuple[str, ...] = (
@@ -381,7 +381,7 @@ def finetune_arm(algo: str, settings: dict[str, Any], out: str, pretrained: str)
     model.learn(settings["online_steps"], callback=[_timings(folder, clock), evaluation])
     clock["end"] = time.time()
     model.save(folder / "model.zip")
-    _write_timings(folder, "timings.json", clock, model._n_updates)
+    _write_timings(folder, "timings.json", clock, model._n_updates, folder)
 
 
 def control_updates(algo: str, settings: dict[str, Any]) -> int:
@@ -412,7 +412,7 @@ def control_arm(algo: str, settings: dict[str, Any], out: str, pretrained: str) 
     model._ensure_logger()
     evaluation.init_callback(model)
     evaluation.evaluate("control")
-    _write_timings(folder, "control_timings.json", clock, model._n_updates)
+    _write_timings(folder, "control_timings.json", clock, model._n_updates, folder / "control")
 
 
 def _records(out: Path, algo: str, name: str = "evaluations.json") -> list[dict[str, Any]]:

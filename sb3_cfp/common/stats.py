@@ -35,9 +35,9 @@ def paired_episodes_test(first: Sequence[float], second: Sequence[float]) -> dic
     """
     if len(first) != len(second):
         raise ValueError(f"the evaluations must run the same episodes: {len(first)} against {len(second)}")
-    flags = [(bool(a), bool(b)) for a, b in zip(first, second)]
     if any(float(v) not in (0.0, 1.0) for v in (*first, *second)):
         raise ValueError("per-episode successes must be 0 or 1")
+    flags = [(bool(a), bool(b)) for a, b in zip(first, second)]
     first_only = sum(a and not b for a, b in flags)
     second_only = sum(b and not a for a, b in flags)
     if first_only + second_only == 0:
