@@ -74,11 +74,45 @@ def run(setup: str, args: argparse.Namespace) -> dict[str, list[float]]:
     return curves
 
 
+def plot(record: dict[str, Any], path: Path) -> None:
+    """One panel per logged term, every setup's block means against the offline updates (PNG, 150 dpi).
+
+    :param record: what :func:`main` writes to ``curves.json``
+    :param path: the PNG to write
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves, setups = record["curves"], list(record["curves"])
+    algo, env, log_every = record["args"]["algo"], record["args"]["env"], int(record["args"]["log_every"])
+    base = setups[0]
+    terms = [k for k in curves[base] if k != "seconds"]
+    cols = 3
+    rows = (len(terms) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    x = np.arange(1, len(curves[base][terms[0]]) + 1) * log_every
+    for ax, term in zip(axes.flat, terms):
+        for setup in setups:
+            ax.plot(x, curves[setup][term], label=setup, linestyle="-" if setup == base else "--")
+        ax.set_title(term)
+        ax.set_xlabel("offline updates")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(terms) :]:
+        ax.axis("off")
+    axes.flat[0].legend()
+    fig.suptitle(f"{algo} on {env}: block means of {log_every} updates ({' vs '.join(setups)})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", default="fql", choices=registry.KEYS)
     parser.add_argument("--env", default="scene-play-singletask-task1-v0")
-    data = parser.add_mutually_exclusive_group(required=True)
+    data = parser.add_mutually_exclusive_group()
     data.add_argument("--dataset-dir", help="folder of OGBench files for --env")
     data.add_argument("--dataset", help="a dataset id or file (e.g. a Robomimic-layout hdf5 for a lift-* env)")
     parser.add_argument("--setups", nargs="+", default=["fp32", "bf16-compile"], choices=list(SETUPS))
@@ -90,7 +124,13 @@ def main() -> None:
     parser.add_argument("--alpha", type=float, default=300.0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True, help="output folder (curves.json, curves.png)")
+    parser.add_argument("--replot", action="store_true", help="only redraw curves.png from the folder's curves.json")
     args = parser.parse_args()
+    if args.replot:
+        plot(json.loads((args.out / "curves.json").read_text()), args.out / "curves.png")
+        return
+    if args.dataset_dir is None and args.dataset is None:
+        parser.error("one of the arguments --dataset-dir --dataset is required")
     th.set_num_threads(args.threads)
     curves = {setup: run(setup, args) for setup in args.setups}
     base = args.setups[0]
@@ -111,27 +151,7 @@ def main() -> None:
         "max_relative_difference": differences,
     }
     (args.out / "curves.json").write_text(json.dumps(record, indent=2))
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cols = 3
-    rows = (len(terms) + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
-    x = np.arange(1, len(curves[base][terms[0]]) + 1) * args.log_every
-    for ax, term in zip(axes.flat, terms):
-        for setup in args.setups:
-            ax.plot(x, curves[setup][term], label=setup, linestyle="-" if setup == base else "--")
-        ax.set_title(term)
-        ax.set_xlabel("offline updates")
-        ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(terms) :]:
-        ax.axis("off")
-    axes.flat[0].legend()
-    fig.suptitle(f"{args.algo} on {args.env}: block means of {args.log_every} updates ({' vs '.join(args.setups)})")
-    fig.tight_layout()
-    fig.savefig(args.out / "curves.png", dpi=110)
+    plot(record, args.out / "curves.png")
     print(json.dumps(differences, indent=2))
 
 

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -29,3 +31,28 @@ def test_updates_per_second_writes_rates_ratio_flops_and_machine(tmp_path: Path)
     assert row["cfp_over_o2o_cost"] == row["o2o"]["median"] / row["cfp"]["median"]
     flops = record["results"]["fql"]["flops"]
     assert 0 < flops["cfp"] < flops["o2o"]  # the CFP update has no critic work
+
+
+@pytest.mark.slow
+def test_first_compiled_update_times_a_cold_then_a_warm_process(tmp_path: Path) -> None:
+    out = tmp_path / "first.json"
+    command = [sys.executable, str(ROOT / "benchmarks" / "first_compiled_update.py"), "--width", "16", "--depth", "1"]
+    command += ["--batch", "8", "--processes", "2", "--cache-dir", str(tmp_path / "cache"), "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    runs = json.loads(out.read_text())["runs"]
+    assert [run["cache_files_at_start"] == 0 for run in runs] == [True, False]  # cold, then warm
+    assert all(run["to_first_update_s"] >= run["first_update_s"] > 0 for run in runs)
+
+
+def test_precision_curves_replot_draws_every_setup_at_150_dpi(tmp_path: Path) -> None:
+    curves = {setup: {"bc_flow_loss": [1.0, 0.5], "seconds": [1.0]} for setup in ("fp32", "bf16-compile")}
+    record = {"args": {"algo": "fql", "env": "toy", "log_every": "250"}, "curves": curves}
+    (tmp_path / "curves.json").write_text(json.dumps(record))
+    command = [sys.executable, str(ROOT / "benchmarks" / "precision_curves.py"), "--out", str(tmp_path), "--replot"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    from PIL import Image
+
+    with Image.open(tmp_path / "curves.png") as image:
+        assert round(image.info["dpi"][0]) == 150

@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_experiments import REPO, TASK, run_folders, tiny_grid, write_grid
 
@@ -111,6 +112,35 @@ def test_a_run_refuses_a_pretrained_model_of_other_data(ogbench_data_dir: Path, 
     summary = run_grid(grid, results, backend="serial", printer=None)
     [error] = summary.failed.values()
     assert "the data files differ from those its pretrained model" in error
+
+
+def test_a_grid_refuses_to_add_runs_on_regenerated_data(ogbench_data_dir: Path, tmp_path: Path, capsys) -> None:
+    data = tmp_path / "data"
+    shutil.copytree(ogbench_data_dir, data)
+    spec = tiny_grid(data, algorithms=["fql"], seeds=[0, 1], algorithm_overrides={})
+    spec["overrides"]["n_timesteps"] = 10
+    grid = load_grid(spec)
+    results = tmp_path / "res"
+    assert run_grid(grid, results, backend="serial", printer=None).done == 2
+    # seed 1 is to be run again, and the train file was regenerated in the meantime (one value differs by 1e-15)
+    shutil.rmtree(run_folders(results)[1])
+    shutil.rmtree(results / "pretrained")  # its offline phase too (a kept one would refuse the new data itself)
+    train = data / "cube-double-play-v0.npz"
+    with np.load(train) as arrays:
+        regenerated = {key: arrays[key].copy() for key in arrays.files}
+    regenerated["qvel"][0, 0] += 1e-15
+    np.savez_compressed(train, **regenerated)
+    with pytest.raises(PreflightError, match=r"1 finished run\(s\) trained on other data files .*--allow-mixed-data"):
+        run_grid(grid, results, backend="serial", printer=None)
+    assert not run_folders(results)[1:]  # nothing was started
+    grid_file = write_grid(tmp_path / "g.yml", spec)
+    assert main(["run", str(grid_file), "--out", str(results), "--backend", "serial"]) == 2
+    assert "trained on other data files" in capsys.readouterr().err
+    lines: list[str] = []
+    summary = run_grid(grid, results, backend="serial", printer=lines.append, allow_mixed_data=True)
+    assert summary.done == 1 and any("warning: " in line and "--allow-mixed-data" in line for line in lines)
+    with pytest.raises(MixedDataError):  # and the report still says so
+        write_report(results, tmp_path / "report", reps=50)
 
 
 COMMITTED = REPO / "docs" / "results"

@@ -271,6 +271,8 @@ def test_missing_files_give_generation_hint(ogbench_data_dir: Path, tmp_path: Pa
     message = str(info.value)
     assert str(ogbench_data_dir / "cube-triple-play-v0.npz") in message
     assert "python -m sb3_cfp.sources.ogbench generate --env cube-triple" in message
+    # a cube folder may be meant for task-directed demonstrations: that generator is named too, for this very task
+    assert "python -m sb3_cfp.sources.ogbench demos --env cube-triple-play-singletask-task1-v0" in message
     assert "cube-triple-play-v0-val.npz" in message
     assert isinstance(info.value, FileNotFoundError) and isinstance(info.value, DatasetError)
 
@@ -283,6 +285,9 @@ def test_missing_files_give_generation_hint(ogbench_data_dir: Path, tmp_path: Pa
     with pytest.raises(ogb.OGBenchFileNotFoundError, match="does-not-exist") as info:
         ogb.load_ogbench(TASK2, dataset_dir=tmp_path / "does-not-exist")
     assert "is relative" not in str(info.value)
+    with pytest.raises(ogb.OGBenchFileNotFoundError) as info:
+        ogb.load_ogbench("scene-play-singletask-task1-v0", dataset_dir=tmp_path / "scene")
+    assert "generate --env scene" in str(info.value) and " demos " not in str(info.value)  # no oracle for scene
     with pytest.raises(DatasetError, match="unknown OGBench singletask id"):
         ogb.load_ogbench("cube-double-play-v0", dataset_dir=ogbench_data_dir)
     with pytest.raises(DatasetError, match="split must be"):

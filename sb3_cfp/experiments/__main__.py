@@ -3,7 +3,8 @@
 Usage::
 
     python -m sb3_cfp.experiments run GRID.yml --out RESULTS_DIR [--backend local|ray] [--workers N]
-                                              [--ray-address ADDRESS] [--verbose 0|1]
+                                              [--ray-address ADDRESS] [--pretrained-from DIR]
+                                              [--allow-mixed-data] [--verbose 0|1]
     python -m sb3_cfp.experiments report RESULTS_DIR --out REPORT_DIR [--n-bootstrap N] [--seed S] [--allow-mixed-data]
     python -m sb3_cfp.experiments show GRID.yml            # list the runs and shared offline phases, run nothing
     python -m sb3_cfp.experiments compare A_DIR B_DIR [--field-a online] [--field-b offline] [--out FILE.md]
@@ -77,6 +78,12 @@ def _parser() -> argparse.ArgumentParser:
         help="another results directory: its finished pretrained models with this grid's pretraining keys are "
         "copied in first, and their runs start from them",
     )
+    run.add_argument(
+        "--allow-mixed-data",
+        action="store_true",
+        help="add runs even where the grid's finished runs of the same task trained on other data files (their "
+        "report then needs --allow-mixed-data too)",
+    )
     verbose = run.add_argument("--verbose", type=int, choices=(0, 1), default=1, help="0: no progress lines")
     add_deprecated(run, "--quiet", verbose, nargs=0, const=0)
     report = command("report", "write the tables and plots of a results directory")
@@ -138,6 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 ray_address=args.ray_address,
                 printer=None if args.verbose == 0 else lambda line: print(line, flush=True),
                 pretrained_from=args.pretrained_from,
+                allow_mixed_data=args.allow_mixed_data,
             )
             offline_failed = f", {len(summary.pretrain_failed)} failed" if summary.pretrain_failed else ""
             print(

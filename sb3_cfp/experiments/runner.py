@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
@@ -166,6 +167,61 @@ def attach_data_files(jobs: Sequence[Job], origin: str) -> None:
     files = check_runs(configs, origin)
     for job, config in zip(jobs, configs):
         job.payload["data_files"] = files[data_key(config)]
+
+
+def refuse_new_data(
+    grid: Grid,
+    root: Path,
+    jobs: Sequence[Job],
+    allow_mixed_data: bool = False,
+    printer: Callable[[str], None] | None = print,
+) -> None:
+    """Refuse to add runs on other data files than the grid's finished runs of the same task were made on.
+
+    A report refuses such a grid (:func:`~sb3_cfp.experiments.report.refuse_mixed_data`), so the runs would be spent
+    for nothing; this says so before any starts. Files are compared by content (size and SHA-256), not by path.
+
+    :param grid: the grid
+    :param root: its results directory
+    :param jobs: the planned jobs, their data files attached (:func:`attach_data_files`)
+    :param allow_mixed_data: go on anyway, with a warning (each run's record keeps the files it trained on)
+    :param printer: where the warning goes
+    :raises PreflightError: naming the finished runs, their files and the files now
+    """
+    from sb3_cfp.datasets.provenance import file_records
+    from sb3_cfp.experiments.grid import RunConfig
+    from sb3_cfp.experiments.preflight import PreflightError, data_key
+    from sb3_cfp.experiments.store import read_json
+
+    now: dict[str, list[dict[str, Any]]] = {}
+    for job in jobs:
+        key = data_key(RunConfig.from_dict(job.payload["config"]))
+        if key not in now:
+            now[key] = file_records(job.payload["data_files"])
+    content = lambda records: [(r["bytes"], r["sha256"]) for r in records]  # noqa: E731
+    changed: list[str] = []
+    for run in grid.runs:
+        folder, key = run_dir(root, run), data_key(run)
+        if key not in now or not is_done(folder, run.config_hash) or not (folder / "evaluations.json").is_file():
+            continue
+        earlier = read_json(folder / "evaluations.json").get("data")
+        if earlier is not None and content(earlier) != content(now[key]):
+            then = ", ".join(f"{r['path']} (sha256 {r['sha256'][:12]})" for r in earlier)
+            changed.append(f"{run.run_id}: {then}")
+    if not changed:
+        return
+    files = ", ".join(f"{r['path']} (sha256 {r['sha256'][:12]})" for records in now.values() for r in records)
+    message = (
+        f"grid {grid.name!r}: {len(changed)} finished run(s) trained on other data files than those there now "
+        f"({files}): " + "; ".join(changed)
+    )
+    if not allow_mixed_data:
+        raise PreflightError(
+            f"{message}. Nothing was started: a report refuses runs of one task on different data. Put the earlier "
+            "files back, or pass --allow-mixed-data to add runs on the new files anyway (each run records its files)"
+        )
+    warning = f"[{grid.name}] warning: {message}; continuing on the files there now (--allow-mixed-data)"
+    (printer or (lambda line: print(line, file=sys.stderr, flush=True)))(warning)
 
 
 def free_cores() -> int:
@@ -458,6 +514,7 @@ def run_grid(
     ray_address: str | None = None,
     printer: Callable[[str], None] | None = print,
     pretrained_from: str | Path | None = None,
+    allow_mixed_data: bool = False,
 ) -> GridSummary:
     """Run every unfinished run of ``grid`` into the results directory ``out``.
 
@@ -473,6 +530,8 @@ def run_grid(
     :param printer: where progress lines go (None: silent)
     :param pretrained_from: another results directory whose finished pretrained models with this grid's keys are
         copied in first (:func:`~sb3_cfp.experiments.store.import_pretrained`), so their runs skip the offline phase
+    :param allow_mixed_data: add runs even where the grid's finished runs of the same task trained on other data
+        files (:func:`refuse_new_data`; otherwise a :class:`~sb3_cfp.experiments.preflight.PreflightError`)
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
@@ -487,6 +546,7 @@ def run_grid(
                 printer(f"[{grid.name}] {len(copied)} pretrained models copied from {pretrained_from}")
         jobs, skipped = plan_jobs(grid, root)
         attach_data_files(jobs, f"grid {grid.name!r}")  # pre-flight: raises before any worker starts
+        refuse_new_data(grid, root, jobs, allow_mixed_data, printer)
         if backend == "local":
             parallelism = workers or free_cores()
         elif backend == "serial":

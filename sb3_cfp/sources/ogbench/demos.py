@@ -36,10 +36,7 @@ from sb3_cfp.sources.ogbench.episodes import (
     split_sizes,
     write_npz_atomic,
 )
-from sb3_cfp.sources.ogbench.facts import DOMAINS, OGBenchId, parse_ogbench_id
-
-CUBE_DOMAINS: tuple[str, ...] = tuple(name for name in DOMAINS if name.startswith("cube-"))
-"""The domains the cube oracle can demonstrate."""
+from sb3_cfp.sources.ogbench.facts import CUBE_DOMAINS, OGBenchId, parse_ogbench_id
 
 DEFAULT_NOISE = 0.3
 """Oracle noise of the demonstrations (3x the play data's 0.1: about 90% of cube-double task 1 attempts succeed)."""

@@ -91,6 +91,9 @@ DOMAINS: dict[str, Domain] = {
 }
 """The five domains of the CFP paper, in the order of its tables."""
 
+CUBE_DOMAINS: tuple[str, ...] = tuple(name for name in DOMAINS if name.startswith("cube-"))
+"""The domains the cube oracle can demonstrate."""
+
 _DOMAIN_RE = "|".join(re.escape(d) for d in sorted(DOMAINS, key=len, reverse=True))
 _SINGLETASK_RE = re.compile(
     rf"^(?P<domain>{_DOMAIN_RE})-play(?P<sparse>-sparse)?-singletask(?:-task(?P<task>\d+))?-v0$"

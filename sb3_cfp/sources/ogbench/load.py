@@ -21,6 +21,7 @@ import numpy as np
 from sb3_cfp.datasets.core import DatasetError, OfflineDataset, clip_actions, sparsify_rewards
 from sb3_cfp.sources.data_dir import relative_path_note
 from sb3_cfp.sources.ogbench.facts import (
+    CUBE_DOMAINS,
     DATA_DIR,
     DOMAINS,
     OFFICIAL_DATA_URL,
@@ -41,10 +42,17 @@ _OFFICIAL_NAME_RE = re.compile(rf"^(?:{'|'.join(map(re.escape, DOMAINS))})-play-
 def _missing_file_error(path: Path, parsed: OGBenchId, split: str) -> OGBenchFileNotFoundError:
     spec = parsed.spec
     target = path.parent
+    # a cube folder may be meant for either generator's files (both use the official names): name both
+    demos = (
+        f"or task-directed demonstrations (the files a grid's comment names with `demos`) with\n    python -m "
+        f"sb3_cfp.sources.ogbench demos --env {parsed.env_id} --num-episodes <N> --noise 0.1 --seed 0 --out {target}\n"
+        if parsed.domain in CUBE_DOMAINS
+        else ""
+    )
     return OGBenchFileNotFoundError(
         f"OGBench {split} file missing: {path}{relative_path_note(path)} (needed by {parsed.env_id!r}). Nothing is "
-        "downloaded. Generate the "
-        f"files with\n    python -m sb3_cfp.sources.ogbench generate --env {spec.name} --workers 2 --out {target}\n"
+        "downloaded. Generate play data with\n"
+        f"    python -m sb3_cfp.sources.ogbench generate --env {spec.name} --workers 2 --out {target}\n{demos}"
         f"or place the official {spec.train_file_name} and {spec.val_file_name} ({OFFICIAL_DATA_URL}/) in {target}. "
         f"The default directory is {DATA_DIR.describe()}; pass dataset_dir= to use another."
     )
