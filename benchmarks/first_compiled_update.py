@@ -6,8 +6,8 @@ starts ``--processes`` child processes one after the other, all pointed at the s
 Each child imports the library, builds a model at the requested size (synthetic data, as
 ``updates_per_second.py``), and makes one compiled update of the O2O offline kind (critic and actor). The parent
 records, per child, the wall time from starting it to the end of that first update (``to_first_update_s``: Python
-start-up, imports, model building and the compilation or cache load) and the child's own split of it, and whether
-the cache held files when the child started.
+start-up, imports, model building and the compilation or cache load; not the child's exit) and the child's own
+split of it, and whether the cache held files when the child started.
 
 Usage (on one pinned core)::
 
@@ -52,7 +52,8 @@ def child(args: argparse.Namespace) -> None:
     if not model.compile_update:
         raise SystemExit("the compiled update fell back to eager: no compiled update was timed")
     done = time.perf_counter()
-    print(json.dumps({"imports_s": imported - started, "build_s": built - imported, "first_update_s": done - built}))
+    split = {"imports_s": imported - started, "build_s": built - imported, "first_update_s": done - built}
+    print(json.dumps({**split, "done_at": time.time()}), flush=True)  # before the interpreter's exit, not counted
 
 
 def main() -> None:
@@ -79,12 +80,12 @@ def main() -> None:
     runs: list[dict[str, Any]] = []
     for index in range(args.processes):
         files = sum(1 for path in cache.rglob("*") if path.is_file()) if cache.exists() else 0
-        started = time.perf_counter()
+        started = time.time()
         done = subprocess.run(command, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - started
         if done.returncode != 0:
             raise SystemExit(f"child {index} failed (exit {done.returncode}):\n{done.stderr[-3000:]}")
         split = json.loads(done.stdout.strip().splitlines()[-1])
+        wall = split.pop("done_at") - started
         runs.append({"process": index, "cache_files_at_start": files, "to_first_update_s": wall, **split})
         print(f"process {index}: cache {'warm' if files else 'cold'} ({files} files), first compiled update after "
               f"{wall:.1f} s (imports {split['imports_s']:.1f}, model {split['build_s']:.1f}, "
