@@ -108,6 +108,16 @@ def demos_record(job: dict[str, Any]) -> dict[str, Any] | None:
     return demos_metadata(job["data_files"])
 
 
+def same_data(first: list[dict[str, Any]], second: list[dict[str, Any]]) -> bool:
+    """Whether two data records (:func:`data_records`) name files of the same content (size and SHA-256, not path).
+
+    :param first: one record
+    :param second: the other
+    """
+    content = lambda records: [(r["bytes"], r["sha256"]) for r in records]  # noqa: E731
+    return content(first) == content(second)
+
+
 def check_same_data(earlier: list[dict[str, Any]] | None, now: list[dict[str, Any]], where: str) -> None:
     """Refuse to continue a job on other data than it started with (an earlier attempt, or its pretrained model).
 
@@ -118,8 +128,7 @@ def check_same_data(earlier: list[dict[str, Any]] | None, now: list[dict[str, An
     :param where: what the earlier part was, for the message
     :raises RuntimeError: naming both sets of files
     """
-    content = lambda records: [(r["bytes"], r["sha256"]) for r in records]  # noqa: E731
-    if earlier is not None and content(earlier) != content(now):
+    if earlier is not None and not same_data(earlier, now):
         raise RuntimeError(
             f"the data files differ from those {where} was trained on: then {earlier}, now {now}. Put the earlier "
             "files back, or delete this job's folder to start it again on the new data"

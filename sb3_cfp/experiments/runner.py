@@ -31,7 +31,7 @@ from typing import Any
 
 from sb3_cfp.common.atomic import write_json
 from sb3_cfp.experiments.grid import Grid, describe_runs
-from sb3_cfp.experiments.jobs import execute
+from sb3_cfp.experiments.jobs import execute, same_data
 from sb3_cfp.experiments.store import (
     StatusFile,
     claim,
@@ -198,14 +198,13 @@ def refuse_new_data(
         key = data_key(RunConfig.from_dict(job.payload["config"]))
         if key not in now:
             now[key] = file_records(job.payload["data_files"])
-    content = lambda records: [(r["bytes"], r["sha256"]) for r in records]  # noqa: E731
     changed: list[str] = []
     for run in grid.runs:
         folder, key = run_dir(root, run), data_key(run)
         if key not in now or not is_done(folder, run.config_hash) or not (folder / "evaluations.json").is_file():
             continue
         earlier = read_json(folder / "evaluations.json").get("data")
-        if earlier is not None and content(earlier) != content(now[key]):
+        if earlier is not None and not same_data(earlier, now[key]):
             then = ", ".join(f"{r['path']} (sha256 {r['sha256'][:12]})" for r in earlier)
             changed.append(f"{run.run_id}: {then}")
     if not changed:
